@@ -1,0 +1,122 @@
+"""The simulator's tunable numbers, declared once, and the field's fixed geometry.
+
+:class:`SimConfig` holds every tunable of the rules core (speeds, noise, home
+regions, time limit): the simulator node declares each as a ROS parameter with
+its description and range, the experiment engine reads it directly.
+The defaults marked *calibrated* were tuned once, on the CBR row of the paper's
+Table 4 only (``tools/calibrate.py``); after that they are frozen.
+
+:data:`FIELD` holds the 2005 Four-Legged League geometry: rules, not tunables.
+
+Units: metres, seconds, radians (REP 103). Frame ``field``: origin at the centre
+spot, x along the length, y to the left of +x.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from cbharl_sim.settings import setting
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldGeometry:
+    """The 2005 RoboCup Four-Legged League field (domain notes, "Field")."""
+
+    half_length: float = 2.7  # playing area 5.4 m long, inside the lines
+    half_width: float = 1.8  # playing area 3.6 m wide
+    carpet_half_length: float = 3.0  # carpet 6 m x 4 m: robots may stand beyond the lines
+    carpet_half_width: float = 2.0
+    goal_half_width: float = 0.4  # goal 0.80 m wide ...
+    goal_depth: float = 0.3  # ... and 0.30 m deep
+    penalty_half_width: float = 0.65  # penalty area ("goal box") 1.30 m wide ...
+    penalty_depth: float = 0.65  # ... and 0.65 m deep
+    centre_circle_radius: float = 0.18
+    ball_radius: float = 0.042
+    robot_radius: float = 0.12  # an ERS-7 (0.18 x 0.32 m) as a disc, for contacts
+    close_margin: float = 0.25  # "close": within 0.25 m outside a post (paper, section 6)
+
+
+FIELD = FieldGeometry()
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Every tunable of the soccer rules core (see :mod:`cbharl_sim.soccer`)."""
+
+    dt: float = setting(0.05, "Length of one simulator tick [s]", low=0.005, high=0.05, read_only=True)
+    time_limit: float = setting(60.0, "Simulated time after which a trial ends as timeout [s]", low=5.0, high=600.0)
+    # Attackers' locomotion (AIBO ERS-7 order of magnitude).
+    walk_speed: float = setting(0.3, "Attackers' forward walking speed [m/s]", low=0.05, high=0.5)
+    turn_rate: float = setting(2.0, "Attackers' turning rate, walking or turning with the ball [rad/s]", low=0.5, high=6.0)
+    dribble_speed: float = setting(0.2, "Walking speed while dribbling the ball [m/s]", low=0.05, high=0.4)
+    dribble_distance: float = setting(0.8, "Distance one DRIBBLE_TO_GOAL covers at most [m]", low=0.2, high=3.0)
+    dribble_stop_distance: float = setting(
+        0.9, "DRIBBLE_TO_GOAL ends when the ball is this close to the goal centre [m]", low=0.3, high=2.0
+    )
+    dodge_distance: float = setting(0.5, "Distance one DODGE_LEFT/RIGHT covers [m]", low=0.1, high=2.0)
+    dodge_angle: float = setting(0.7854, "Angle of a dodge off the line to the goal [rad]", low=0.2, high=1.5708)
+    blocked_after: float = setting(
+        2.0, "A dribble or dodge fails as blocked if after this time it made < 25% of its expected progress [s]",
+        low=0.5, high=10.0,
+    )
+    dribble_loss_rate: float = setting(
+        0.15, "Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt)", low=0.0, high=5.0
+    )
+    # Taking the ball.
+    grab_reach: float = setting(0.05, "Gap between robot and ball at which a grab is tried [m]", low=0.0, high=0.2)
+    grab_success: float = setting(0.85, "Probability that a grab takes the ball", low=0.0, high=1.0)
+    receive_probability: float = setting(
+        0.7, "Probability that an attacker traps a rolling ball that reaches it", low=0.0, high=1.0
+    )
+    receive_max_speed: float = setting(1.6, "Fastest ball an attacker can trap [m/s]", low=0.0, high=5.0)
+    # Kicks and passes.
+    kick_speed: float = setting(2.2, "Mean initial speed of KICK_TO_GOAL [m/s]", low=0.5, high=5.0)
+    pass_speed: float = setting(1.3, "Mean initial speed of PASS [m/s]", low=0.3, high=4.0)
+    kick_speed_noise: float = setting(0.15, "Relative standard deviation of kick and pass speed", low=0.0, high=1.0)
+    kick_angle_noise: float = setting(0.12, "Standard deviation of the kick direction [rad] (calibrated)", low=0.0, high=1.0)
+    pass_angle_noise: float = setting(0.12, "Standard deviation of the pass direction [rad]", low=0.0, high=1.0)
+    miskick_probability: float = setting(
+        0.08, "Probability that a kick or pass fails and the ball dribbles off sideways", low=0.0, high=1.0
+    )
+    kick_aim_margin: float = setting(
+        0.12, "KICK_TO_GOAL aims this far inside the post the goalie covers least [m]", low=0.0, high=0.4
+    )
+    aim_tolerance: float = setting(0.15, "Heading error at which a turn to aim ends and the kick starts [rad]", low=0.01, high=0.5)
+    kick_recovery: float = setting(0.4, "Time a kick or pass takes after the ball leaves [s]", low=0.05, high=2.0)
+    # Other durations.
+    wait_duration: float = setting(1.0, "Duration of WAIT [s]", low=0.1, high=5.0)
+    fail_duration: float = setting(0.25, "Time an action that cannot start takes to fail [s]", low=0.05, high=2.0)
+    get_ball_timeout: float = setting(8.0, "GET_BALL gives up after this time [s]", low=1.0, high=60.0)
+    support_duration: float = setting(2.0, "Duration of SUPPORT (tracking the support spot) [s]", low=0.2, high=10.0)
+    support_advance: float = setting(0.8, "SUPPORT spot: this far ahead of the ball, towards the goal [m]", low=0.0, high=2.0)
+    support_lateral: float = setting(0.9, "SUPPORT spot: this far to the side of the ball [m]", low=0.2, high=2.0)
+    # Ball.
+    ball_friction: float = setting(0.5, "Deceleration of a rolling ball [m/s^2]", low=0.05, high=5.0)
+    ball_restitution: float = setting(0.3, "Fraction of normal speed a ball keeps bouncing off a robot", low=0.0, high=1.0)
+    # Opponents (reactive behaviours of the paper, section 6).
+    defender_speed: float = setting(0.2, "Defender's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
+    goalie_speed: float = setting(0.2, "Goalie's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
+    goalie_depth: float = setting(
+        0.25, "While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated)",
+        low=0.12, high=0.65,
+    )
+    opponent_reach: float = setting(0.04, "Gap at which an opponent touches the ball [m] (calibrated)", low=0.0, high=0.2)
+    defender_near_x: float = setting(
+        1.0, "Defender's home region starts this far from the centre line, towards its goal [m]", low=0.0, high=1.5
+    )
+    defender_far_x: float = setting(
+        1.75, "Defender's home region ends this far from the centre line [m] (< penalty area - 2 robot radii)",
+        low=0.8, high=1.8,
+    )
+    defender_half_width: float = setting(0.9, "Half width of the defender's home region [m]", low=0.3, high=1.8)
+    clear_speed: float = setting(2.0, "Mean speed of a defender's clearance [m/s]", low=0.5, high=5.0)
+    clear_side_angle: float = setting(
+        1.1, "Clearances go this far off straight back, to a random side [rad]", low=0.0, high=1.5708
+    )
+    clear_angle_noise: float = setting(
+        0.3, "Standard deviation of the clearance direction [rad] (calibrated)", low=0.0, high=3.2
+    )
+    steal_rate: float = setting(
+        1.5, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
+    )

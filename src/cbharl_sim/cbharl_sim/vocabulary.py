@@ -1,0 +1,93 @@
+"""The named constants every component shares: robots, actions, outcomes, rewards.
+
+This module is the single source of these numbers. The constant blocks of the
+``cbharl_msgs`` interface files are generated from it (``tools/gen_msg_constants.py``)
+and a test fails if the two drift apart.
+
+Pure Python: no rclpy, no numpy.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class Robot(enum.IntEnum):
+    """Robot indices in every state array and message (attackers first)."""
+
+    ATTACKER1 = 0
+    ATTACKER2 = 1
+    DEFENDER = 2
+    GOALIE = 3
+
+
+N_ATTACKERS = 2
+N_ROBOTS = 4
+ROBOT_NAMES = ("attacker1", "attacker2", "defender", "goalie")
+
+
+class Team(enum.IntEnum):
+    """Who a robot plays for."""
+
+    ATTACKERS = 0  # ours: controlled by the algorithm under test
+    OPPONENTS = 1  # reactive defender and goalie
+
+
+class Action(enum.IntEnum):
+    """The attackers' parameter-free macro-actions (shared by cases and learners).
+
+    Semantics, durations and noise are documented in :mod:`cbharl_sim.soccer`.
+    "Left" and "right" are relative to the attack direction, so they swap under
+    the y-mirror and not under the x-mirror with the goals swapped.
+    """
+
+    WAIT = 0
+    GET_BALL = 1
+    DRIBBLE_TO_GOAL = 2
+    DODGE_LEFT = 3
+    DODGE_RIGHT = 4
+    KICK_TO_GOAL = 5
+    PASS = 6
+    SUPPORT = 7
+
+
+N_ACTIONS = len(Action)
+
+#: What a robot's "current action" field holds when it has none (opponents, or
+#: an attacker waiting for a command).
+ACTION_NONE = 255
+
+#: The HAQL rule of the paper, section 6: "if holding the ball, go to the
+#: opponents' goal".
+HAQL_RULE_ACTION = Action.DRIBBLE_TO_GOAL
+
+#: Actions with a side, and their mirror image (used by the case symmetries).
+MIRRORED_ACTION = {
+    Action.DODGE_LEFT: Action.DODGE_RIGHT,
+    Action.DODGE_RIGHT: Action.DODGE_LEFT,
+}
+
+
+class Outcome(enum.IntEnum):
+    """How a trial ended (paper, section 6; TIMEOUT is our truncation)."""
+
+    NONE = 0  # the trial is still running
+    GOAL = 1  # the ball entered the attacked goal
+    CLOSE = 2  # over the attacked end line outside the goal, within 0.25 m of a post
+    BLOCK = 3  # the goalie touched the ball
+    OUT = 4  # any other exit from the field
+    TIMEOUT = 5  # the time limit ran out (a truncation: learners bootstrap)
+
+
+#: Outcomes that end a trial as a true terminal state (no bootstrap).
+TERMINAL_OUTCOMES = (Outcome.GOAL, Outcome.CLOSE, Outcome.BLOCK, Outcome.OUT)
+
+#: Team reward at the end of a trial (paper: +100 goal, -100 out or goalie touch).
+OUTCOME_REWARD = {
+    Outcome.NONE: 0.0,
+    Outcome.GOAL: 100.0,
+    Outcome.CLOSE: -100.0,
+    Outcome.BLOCK: -100.0,
+    Outcome.OUT: -100.0,
+    Outcome.TIMEOUT: 0.0,
+}
