@@ -1,0 +1,1 @@
+"""Per-robot reinforcement learners of the CB-HAQL reproduction."""

@@ -1,0 +1,1 @@
+"""Case-based reasoning of the CB-HAQL reproduction: cases, retrieval, adaptation."""

@@ -1,0 +1,1 @@
+"""Robot soccer simulator of the CB-HAQL reproduction."""

@@ -1,0 +1,81 @@
+"""Names and QoS profiles of the ROS 2 graph: the one module that spells them.
+
+Every node, test and tool takes topic and service names and QoS from here, so a
+publisher and its subscribers cannot drift apart. Absolute names are global; the
+relative per-robot names resolve inside the robot's namespace
+(:func:`robot_namespace`), and ``~/`` names inside the simulator node.
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+# Topics (message types in the README, section "Graph").
+FIELD_STATE = "/field_state"  # cbharl_msgs/msg/FieldState, one per simulator tick
+TRIAL_RESULT = "/trial_result"  # cbharl_msgs/msg/TrialResult, one per trial
+FIELD_MARKERS = "/field_markers"  # visualization_msgs/msg/MarkerArray, the field drawn for viewers
+CLOCK = "/clock"  # rosgraph_msgs/msg/Clock, simulated time
+DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/msg/DiagnosticArray
+COMMAND = "command"  # per robot, relative: cbharl_msgs/msg/RobotCommand
+LEARNING_STATS = "learning_stats"  # per robot, relative: the learner's statistics
+
+# Services.
+RETRIEVE_CASE = "/retrieve_case"  # cbharl_msgs/srv/RetrieveCase, served by the CBR node
+RESET_TRIAL = "~/reset_trial"  # cbharl_msgs/srv/ResetTrial, private to the simulator
+PAUSE = "~/pause"  # private to the simulator
+RESUME = "~/resume"  # private to the simulator
+
+# Reliable everywhere a lost message would change a learning run; depths cover a
+# burst while a subscriber is busy, volatile because late joiners start fresh.
+
+#: A dropped state would stall a robot that must decide in it; 20 ticks of slack.
+FIELD_STATE_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=20,
+)
+
+#: A dropped command leaves its robot idle; at most a few are in flight per robot.
+COMMAND_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+)
+
+#: Every trial counts in the learning curves; trials can end in fast bursts.
+TRIAL_RESULT_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+)
+
+#: A viewer that starts late must still get the latest drawing (latched).
+MARKERS_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+)
+
+#: Exactly what rclpy's TimeSource subscribes with (rclpy/time_source.py): only the latest time matters.
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+#: Diagnostics are periodic status; reliable so a one-off error is not lost.
+DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, depth=10)
+
+#: Statistics feed the learning curves; a deep queue absorbs a burst of trials.
+LEARNING_STATS_QOS = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, depth=100)
+
+
+def robot_namespace(robot_name: str, graph_namespace: str = "") -> str:
+    """The namespace of one robot: ``/attacker1``, or ``/field2/attacker1`` inside ``graph_namespace``.
+
+    Its relative topics (:data:`COMMAND`, :data:`LEARNING_STATS`) resolve under it.
+    """
+    if not robot_name or "/" in robot_name:
+        raise ValueError(f"robot name {robot_name!r} must be one non-empty name without '/'")
+    parts = [part for part in graph_namespace.split("/") if part]
+    return "/" + "/".join([*parts, robot_name])

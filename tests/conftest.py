@@ -1,0 +1,82 @@
+"""Session setup for every test: a private ROS domain and the project's DDS defaults.
+
+This runs before any test module imports rclpy, so the test process and every
+child it starts (children inherit os.environ) use them. The workspace
+environment itself must be in place when pytest starts (the dynamic loader reads
+LD_LIBRARY_PATH only at process start): `make test` or `tools/wsrun python -m pytest`.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import selectors
+import signal
+import subprocess
+import time
+
+import pytest
+
+# Domain 0 is everyone's default; 1..101 keeps Fast DDS's ports in the valid range on Linux.
+# A random domain per run keeps parallel runs on this machine apart.
+if "ROS_DOMAIN_ID" not in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = str(1 + secrets.randbelow(101))
+
+try:
+    from cbharl_sim import ros_env
+except ImportError:
+    pytest.exit("cbharl_sim is not importable: run the tests with 'make test' (or 'tools/wsrun python -m pytest')", 2)
+
+ros_env.apply_defaults(os.environ)
+_missing = ros_env.missing(os.environ)
+if _missing:
+    pytest.exit(
+        f"the workspace environment is not applied ({', '.join(_missing)} incomplete): "
+        "run the tests with 'make test' (or 'tools/wsrun python -m pytest')",
+        2,
+    )
+
+
+def pytest_report_header() -> str:
+    return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+
+
+def wait_for_line(proc: subprocess.Popen, expected: str, timeout: float) -> None:
+    """Read ``proc``'s stdout until a line equals ``expected``; fail after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    seen = []
+    with selectors.DefaultSelector() as selector:
+        selector.register(proc.stdout, selectors.EVENT_READ)
+        while time.monotonic() < deadline:
+            if not selector.select(timeout=max(0.0, deadline - time.monotonic())):
+                break
+            line = proc.stdout.readline()
+            if not line:  # the process ended
+                break
+            seen.append(line)
+            if line.strip() == expected:
+                return
+    pytest.fail(f"{proc.args} did not print {expected!r} within {timeout:g} s; printed: {''.join(seen)!r}")
+
+
+@pytest.fixture
+def spawn():
+    """Start processes in their own sessions; teardown ends them and their children, always."""
+    procs: list[subprocess.Popen] = []
+
+    def start(*argv: str) -> subprocess.Popen:
+        proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        procs.append(proc)
+        return proc
+
+    yield start
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)  # rclpy shuts down cleanly on SIGINT
+    for proc in procs:
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        proc.stdout.close()
