@@ -114,34 +114,17 @@ from typing import Sequence
 import numpy as np
 
 from cbharl_sim import seeding
+from cbharl_sim import soccer_kernel as kernel
 from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.settings import validate
-from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, OUTCOME_REWARD, Action, Outcome
+from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, Outcome
 
-A = Action
-_KICKS = (A.KICK_TO_GOAL, A.PASS)
-_NEEDS_BALL = (A.DRIBBLE_TO_GOAL, A.DODGE_LEFT, A.DODGE_RIGHT, A.KICK_TO_GOAL, A.PASS)
-_REWARD = np.array([OUTCOME_REWARD[o] for o in Outcome])
-
-# Per-tick draws of one field, by column (fixed count: see "Randomness").
-_U_GRAB, _U_MISKICK, _U_LOSS, _U_RECEIVE, _U_SPIN = 0, 2, 4, 6, 8  # + attacker index
-_U_STEAL, _U_CLEAR_SIDE = 10, 11
-_N_UNIFORM = 12
-_N_KICK_ANGLE, _N_KICK_SPEED = 0, 2  # + attacker index
-_N_CLEAR_ANGLE, _N_CLEAR_SPEED = 4, 5
-_N_NORMAL = 6
 _BLOCK_TICKS = 128  # ticks of draws made ahead per field
-
 _START_CLEARANCE = 0.4
-_CONTACT = FIELD.robot_radius + FIELD.ball_radius
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
     return (angle + np.pi) % (2 * np.pi) - np.pi
-
-
-def _unit(angle: np.ndarray) -> np.ndarray:
-    return np.stack([np.cos(angle), np.sin(angle)], axis=-1)
 
 
 @dataclasses.dataclass
@@ -168,12 +151,43 @@ class FieldArrays:
     outcome: np.ndarray  # (B,) Outcome
     done: np.ndarray  # (B,) bool
 
+    def observation(self) -> Observation:
+        """The public part of the state (the same arrays, not copies)."""
+        return Observation(**{f.name: getattr(self, f.name) for f in dataclasses.fields(Observation)})
+
     def take(self, idx: np.ndarray) -> "FieldArrays":
         return FieldArrays(**{f.name: getattr(self, f.name)[idx] for f in dataclasses.fields(self)})
 
     def put(self, idx: np.ndarray, part: "FieldArrays") -> None:
         for f in dataclasses.fields(self):
             getattr(self, f.name)[idx] = getattr(part, f.name)
+
+
+@dataclasses.dataclass
+class Observation:
+    """What a player sees of ``B`` fields (noiseless): the public part of :class:`FieldArrays`.
+
+    Cores that decide (cases, learners) read only these attributes, so they take
+    a :class:`FieldArrays` or an observation built from a FieldState message alike.
+    """
+
+    ball: np.ndarray  # (B, 2)
+    ball_vel: np.ndarray  # (B, 2)
+    pos: np.ndarray  # (B, 4, 2)
+    heading: np.ndarray  # (B, 4)
+    holder: np.ndarray  # (B,)
+    action: np.ndarray  # (B, 2)
+    must_decide: np.ndarray  # (B, 2)
+    decision_step: np.ndarray  # (B, 2)
+    attack_direction: np.ndarray  # (B,)
+    trial: np.ndarray  # (B,)
+    step: np.ndarray  # (B,)
+    outcome: np.ndarray  # (B,)
+    done: np.ndarray  # (B,)
+
+    def field(self, i: int) -> "Observation":
+        """The observation of field ``i`` alone (copies, B = 1)."""
+        return Observation(**{f.name: getattr(self, f.name)[i : i + 1].copy() for f in dataclasses.fields(self)})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -200,7 +214,6 @@ class SoccerBatch:
         sessions: Sequence[int],
         attack_direction: int | Sequence[int] = 1,
     ) -> None:
-        validate(config, "simulator config: ")
         self.config = config
         n = len(sessions)
         if n == 0:
@@ -213,8 +226,8 @@ class SoccerBatch:
         self.run_seeds = np.full(n, int(run_seed), dtype=np.int64)
         self._noise = [None] * n
         self._start = [None] * n
-        self._uniform = np.zeros((n, _BLOCK_TICKS, _N_UNIFORM))
-        self._normal = np.zeros((n, _BLOCK_TICKS, _N_NORMAL))
+        self._uniform = np.zeros((n, _BLOCK_TICKS, kernel.N_UNIFORM))
+        self._normal = np.zeros((n, _BLOCK_TICKS, kernel.N_NORMAL))
         self._cursor = np.zeros(n, dtype=np.int64)
         for i in range(n):
             self._seed_field(i, int(run_seed))
@@ -250,8 +263,8 @@ class SoccerBatch:
 
     def _refill(self, i: int) -> None:
         gen = self._noise[i]
-        self._uniform[i] = gen.random((_BLOCK_TICKS, _N_UNIFORM))
-        self._normal[i] = gen.standard_normal((_BLOCK_TICKS, _N_NORMAL))
+        self._uniform[i] = gen.random((_BLOCK_TICKS, kernel.N_UNIFORM))
+        self._normal[i] = gen.standard_normal((_BLOCK_TICKS, kernel.N_NORMAL))
         self._cursor[i] = 0
 
     def reseed(self, field: int, run_seed: int) -> None:
@@ -280,18 +293,26 @@ class SoccerBatch:
         self._normal[:] = states["normal"]
         self._cursor[:] = states["cursor"]
 
+    @property
+    def config(self) -> SimConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: SimConfig) -> None:
+        """Replace the tunables (checked); the next tick uses them."""
+        validate(config, "simulator config: ")
+        self._config = config
+        self._params = kernel.params(config)
+
     # ---------------------------------------------------------------- geometry
     def home_regions(self, attack_direction: np.ndarray | int = 1) -> np.ndarray:
         """Opponents' home regions as ``(..., 2 [defender, goalie], 2 [min, max], 2 [x, y])``."""
-        c, f = self.config, FIELD
-        d = np.asarray(attack_direction, dtype=float)[..., None]
-        near = np.array([c.defender_near_x, f.half_length - f.penalty_depth])
-        far = np.array([c.defender_far_x, f.half_length])
-        half_w = np.array([c.defender_half_width, f.penalty_half_width])
-        x_a, x_b = near * d, far * d
-        lo = np.stack([np.minimum(x_a, x_b), np.broadcast_to(-half_w, x_a.shape)], axis=-1)
-        hi = np.stack([np.maximum(x_a, x_b), np.broadcast_to(half_w, x_a.shape)], axis=-1)
-        return np.stack([lo, hi], axis=-2)
+        d = np.asarray(attack_direction)
+        by_direction = {
+            side: np.array([np.reshape(kernel.home_region(self._params, float(side), robot), (2, 2)) for robot in (2, 3)])
+            for side in (1, -1)
+        }
+        return np.where((d > 0)[..., None, None, None], by_direction[1], by_direction[-1])
 
     # ------------------------------------------------------------------ resets
     def reset(self, fields: Sequence[int] | np.ndarray | None = None) -> None:
@@ -356,20 +377,18 @@ class SoccerBatch:
         Finished fields are left as they are.
         """
         s = self.s
-        n = self.n_fields
         if actions is not None:
             self._command(np.asarray(actions))
-        live = ~s.done
-        reward = np.zeros(n)
-        ended = np.zeros(n, dtype=bool)
-        if live.all():
-            reward, ended = self._advance(s, np.arange(n))
-        elif live.any():
-            idx = np.flatnonzero(live)
-            part = s.take(idx)
-            reward[idx], ended[idx] = self._advance(part, idx)
-            s.put(idx, part)
-        return StepResult(reward=reward, ended=ended, decide=s.must_decide.copy())
+        reward = np.zeros(self.n_fields)
+        was_done = s.done.copy()
+        kernel.advance(
+            self._params, s.ball, s.ball_vel, s.pos, s.vel, s.heading, s.holder, s.ghost, s.action, s.action_time,
+            s.kicked, s.start, s.must_decide, s.decision_step, s.step, s.outcome, s.done, s.attack_direction,
+            self._uniform, self._normal, self._cursor, reward,
+        )  # fmt: skip
+        for i in np.flatnonzero(self._cursor == _BLOCK_TICKS):
+            self._refill(int(i))
+        return StepResult(reward=reward, ended=s.done & ~was_done, decide=s.must_decide.copy())
 
     def _command(self, actions: np.ndarray) -> None:
         s = self.s
@@ -389,294 +408,3 @@ class SoccerBatch:
         s.start[given] = s.pos[:, :2][given]
         s.must_decide[given] = False
         s.decisions[given] += 1
-
-    def _draws(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """This tick's uniform and normal draws of fields ``idx`` (advances their cursors)."""
-        cur = self._cursor[idx]
-        u = self._uniform[idx, cur]
-        z = self._normal[idx, cur]
-        self._cursor[idx] = cur + 1
-        for i in idx[cur + 1 == _BLOCK_TICKS]:
-            self._refill(int(i))
-        return u, z
-
-    def _advance(self, s: FieldArrays, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One tick of fields ``s`` (all running); ``idx`` are their batch indices."""
-        c, f = self.config, FIELD
-        dt = c.dt
-        u, z = self._draws(idx)
-        n = len(idx)
-        rows = np.arange(n)
-        d = s.attack_direction.astype(float)
-        goal = np.stack([f.half_length * d, np.zeros(n)], axis=-1)  # attacked goal centre
-        outcome = np.zeros(n, dtype=np.int64)
-        ball_before = s.ball.copy()
-        pos_before = s.pos.copy()
-        act = s.action
-        holding = s.holder[:, None] == np.arange(2)
-        mate_holds = s.holder[:, None] == np.arange(2)[::-1]
-        acting = act != ACTION_NONE
-        s.action_time[acting] += dt
-        t = s.action_time
-
-        # -- which actions cannot run, and which ended by their own terms
-        needs_ball = np.isin(act, _NEEDS_BALL) & ~s.kicked
-        cannot = acting & (
-            (needs_ball & ~holding)
-            | ((act == A.SUPPORT) & holding)
-            | ((act == A.GET_BALL) & (holding | mate_holds))
-        )
-        # (Losing the ball mid-action ends the action at the tick of the loss, below.)
-        end = cannot & (t >= c.fail_duration)
-        end |= (act == A.WAIT) & (t >= c.wait_duration)
-        end |= (act == A.GET_BALL) & (t >= c.get_ball_timeout)
-        end |= (act == A.SUPPORT) & (t >= c.support_duration)
-        end |= np.isin(act, _KICKS) & s.kicked & (t >= c.kick_recovery)
-        running = acting & ~cannot
-
-        # -- attackers' motion targets
-        me = s.pos[:, :2]
-        to_goal = goal[:, None] - me
-        goal_angle = np.arctan2(to_goal[..., 1], to_goal[..., 0])
-        target_angle = np.where(act == A.DODGE_LEFT, goal_angle + c.dodge_angle, goal_angle - c.dodge_angle)
-        target_angle = np.where(act == A.DRIBBLE_TO_GOAL, goal_angle, target_angle)
-        side = np.where(me[..., 1] >= s.ball[:, None, 1], 1.0, -1.0)
-        support = np.stack(
-            [
-                np.broadcast_to(
-                    np.clip(s.ball[:, None, 0] + d[:, None] * c.support_advance, -(f.half_length - 0.75), f.half_length - 0.75),
-                    side.shape,
-                ),
-                np.clip(s.ball[:, None, 1] + side * c.support_lateral, -(f.half_width - 0.2), f.half_width - 0.2),
-            ],
-            axis=-1,
-        )
-        walk_to = np.where((act == A.SUPPORT)[..., None], support, s.ball[:, None])
-        walk_delta = walk_to - me
-        walk_dist = np.hypot(walk_delta[..., 0], walk_delta[..., 1])
-        walk_angle = np.arctan2(walk_delta[..., 1], walk_delta[..., 0])
-        dribbling = np.isin(act, (A.DRIBBLE_TO_GOAL, A.DODGE_LEFT, A.DODGE_RIGHT))
-        walking = np.isin(act, (A.GET_BALL, A.SUPPORT))
-        aiming = np.isin(act, _KICKS) & ~s.kicked
-        mate = s.pos[:, ::-1][:, :2]
-        aim = self._aim_points(s, goal, d, mate)
-        aim_delta = aim - s.ball[:, None]
-        aim_angle = np.arctan2(aim_delta[..., 1], aim_delta[..., 0])
-        desired = np.where(dribbling, target_angle, np.where(aiming, aim_angle, walk_angle))
-        err = _wrap(desired - s.heading[:, :2])
-        turn = np.clip(err, -c.turn_rate * dt, c.turn_rate * dt)
-        moving = running & (dribbling | walking)
-        turning = running & (dribbling | walking | aiming)
-        s.heading[:, :2] = _wrap(s.heading[:, :2] + np.where(turning, turn, 0.0))
-        speed = np.where(dribbling, c.dribble_speed, c.walk_speed) * np.maximum(0.0, np.cos(err))
-        approach = np.where(act == A.GET_BALL, np.maximum(walk_dist - _CONTACT, 0.0), walk_dist)
-        speed = np.where(moving, np.minimum(speed, approach / dt), 0.0)
-        step_vec = _unit(s.heading[:, :2]) * (speed * dt)[..., None]
-        new_pos = s.pos.copy()
-        new_pos[:, :2] += step_vec
-        dribbled = np.hypot(*(new_pos[:, :2] - s.start).transpose(2, 0, 1))
-        end |= (act == A.DRIBBLE_TO_GOAL) & running & (
-            (dribbled >= c.dribble_distance) | (np.hypot(*(s.ball - goal).T)[:, None] <= c.dribble_stop_distance)
-        )
-        end |= np.isin(act, (A.DODGE_LEFT, A.DODGE_RIGHT)) & running & (dribbled >= c.dodge_distance)
-        end |= dribbling & running & (t >= c.blocked_after) & (dribbled < 0.25 * c.dribble_speed * t)
-
-        # -- opponents walk to the point of their region nearest the ball, facing it
-        regions = self.home_regions(s.attack_direction)  # (n, 2, 2, 2)
-        opp_target = np.clip(s.ball[:, None], regions[:, :, 0], regions[:, :, 1])
-        # The goalie guards its goal on the ball's line to the goal centre until the ball enters its area.
-        ball_out = ~np.all((s.ball >= regions[:, 1, 0]) & (s.ball <= regions[:, 1, 1]), axis=1)
-        guard_x = goal[:, 0] - d * c.goalie_depth
-        dist_x = np.maximum(np.abs(goal[:, 0] - s.ball[:, 0]), c.goalie_depth)
-        guard_y = np.clip(s.ball[:, 1] * c.goalie_depth / dist_x, -f.goal_half_width, f.goal_half_width)
-        opp_target[:, 1] = np.where(ball_out[:, None], np.stack([guard_x, guard_y], axis=-1), opp_target[:, 1])
-        opp_delta = opp_target - s.pos[:, 2:]
-        opp_dist = np.hypot(opp_delta[..., 0], opp_delta[..., 1])
-        opp_step = np.minimum(opp_dist, np.array([c.defender_speed, c.goalie_speed]) * dt)
-        new_pos[:, 2:] += opp_delta * (opp_step / np.maximum(opp_dist, 1e-12))[..., None]
-        self._separate(new_pos, regions)
-        s.vel[:] = (new_pos - pos_before) / dt
-        s.pos[:] = new_pos
-        to_ball = s.ball[:, None] - s.pos[:, 2:]
-        s.heading[:, 2:] = np.arctan2(to_ball[..., 1], to_ball[..., 0])
-
-        # -- the ball: grabs, dribble losses, kicks
-        holder = s.holder.copy()
-        ball_vel = s.ball_vel.copy()
-        free = holder < 0
-        gap = np.hypot(*(s.ball[:, None] - s.pos[:, :2]).transpose(2, 0, 1)) - _CONTACT
-        slow = np.hypot(s.ball_vel[:, 0], s.ball_vel[:, 1]) <= c.receive_max_speed
-        tries = running & (act == A.GET_BALL) & (free & slow)[:, None] & (gap <= c.grab_reach)
-        tries[:, 1] &= ~tries[:, 0]  # both at once: attacker1 goes first
-        grabbed = tries & (u[:, _U_GRAB : _U_GRAB + 2] < c.grab_success)
-        nudged = tries & ~grabbed
-        end |= tries
-        any_grab = grabbed.any(axis=1)
-        holder = np.where(any_grab, np.argmax(grabbed, axis=1), holder)
-        nudge_angle = s.heading[rows, np.argmax(nudged, axis=1)] + (u[:, _U_SPIN] - 0.5) * np.pi
-        ball_vel = np.where(nudged.any(axis=1)[:, None], 0.3 * _unit(nudge_angle), ball_vel)
-        ball_vel = np.where(any_grab[:, None], 0.0, ball_vel)
-
-        h = np.clip(holder, 0, 1)
-        held = holder >= 0
-        drop = held & dribbling[rows, h] & running[rows, h] & (u[rows, _U_LOSS + h] < c.dribble_loss_rate * dt)
-        aim_error = err - np.where(turning, turn, 0.0)  # after this tick's turn
-        kick = held & aiming[rows, h] & running[rows, h] & (np.abs(aim_error[rows, h]) < c.aim_tolerance)
-        is_pass = act[rows, h] == A.PASS
-        miskick = kick & (u[rows, _U_MISKICK + h] < c.miskick_probability)
-        kick_dir = aim_angle[rows, h] + z[rows, _N_KICK_ANGLE + h] * np.where(is_pass, c.pass_angle_noise, c.kick_angle_noise)
-        kick_dir = np.where(miskick, s.heading[rows, h] + (u[rows, _U_SPIN + h] - 0.5) * np.pi, kick_dir)
-        kick_speed = np.where(is_pass, c.pass_speed, c.kick_speed) * np.maximum(0.1, 1 + c.kick_speed_noise * z[rows, _N_KICK_SPEED + h])
-        kick_speed = np.where(miskick, 0.4, kick_speed)
-        release = drop | kick
-        holder_heading = s.heading[rows, h]
-        ball_vel = np.where(kick[:, None], _unit(kick_dir) * kick_speed[:, None], ball_vel)
-        ball_vel = np.where(drop[:, None], _unit(holder_heading) * 0.4, ball_vel)
-        end[rows, h] |= drop
-        s.kicked[rows, h] |= kick
-
-        # -- opponents touch the ball: the defender clears or steals, the goalie blocks
-        opp_gap = np.hypot(*(s.ball[:, None] - s.pos[:, 2:]).transpose(2, 0, 1)) - _CONTACT
-        reach = opp_gap <= c.opponent_reach
-        in_def_region = np.all(
-            (s.ball >= regions[:, 0, 0] - _CONTACT) & (s.ball <= regions[:, 0, 1] + _CONTACT), axis=1
-        )
-        holding_now = (holder >= 0) & ~release
-        clear = reach[:, 0] & in_def_region & (~holding_now | (u[:, _U_STEAL] < c.steal_rate * dt))
-        stolen = clear & holding_now
-        end[rows, h] |= stolen & (act[rows, h] != ACTION_NONE)
-        # Straight back would hit the robot in front of the defender: it sweeps to a random side.
-        sweep = np.where(u[:, _U_CLEAR_SIDE] < 0.5, 1.0, -1.0)
-        clear_dir = np.where(d > 0, np.pi, 0.0) + sweep * c.clear_side_angle + c.clear_angle_noise * z[:, _N_CLEAR_ANGLE]
-        clear_speed = c.clear_speed * np.maximum(0.1, 1 + 0.2 * z[:, _N_CLEAR_SPEED])
-        ball_vel = np.where(clear[:, None], _unit(clear_dir) * clear_speed[:, None], ball_vel)
-        ghost = np.where(release | stolen, s.holder, s.ghost)  # the ball leaves its holder's front
-        holder = np.where(release | clear, -1, holder)
-        outcome[reach[:, 1]] = Outcome.BLOCK
-
-        # -- move the ball
-        held = holder >= 0
-        h = np.clip(holder, 0, 1)
-        front = s.pos[rows, h] + _unit(s.heading[rows, h]) * _CONTACT
-        released = (s.holder >= 0) & ~held
-        start_ball = np.where(released[:, None], s.pos[rows, np.clip(s.holder, 0, 1)] + _unit(s.heading[rows, np.clip(s.holder, 0, 1)]) * _CONTACT, s.ball)
-        speed_b = np.hypot(ball_vel[:, 0], ball_vel[:, 1])
-        new_speed = np.maximum(speed_b - c.ball_friction * dt, 0.0)
-        mean_speed = 0.5 * (speed_b + new_speed)
-        rolled = start_ball + ball_vel * (mean_speed / np.maximum(speed_b, 1e-12) * dt)[:, None]
-        ball_vel = ball_vel * (new_speed / np.maximum(speed_b, 1e-12))[:, None]
-        new_ball = np.where(held[:, None], front, rolled)
-        ball_vel = np.where(held[:, None], s.vel[rows, h], ball_vel)
-
-        # -- a free ball meets robots: the goalie blocks, an attacker traps, others deflect
-        seg = new_ball - start_ball
-        seg_len2 = np.maximum((seg**2).sum(axis=1), 1e-12)
-        rel = s.pos - start_ball[:, None]
-        along = np.clip((rel * seg[:, None]).sum(axis=2) / seg_len2[:, None], 0.0, 1.0)
-        closest = start_ball[:, None] + along[..., None] * seg[:, None]
-        sep = np.hypot(*(closest - s.pos).transpose(2, 0, 1))
-        approaching = (ball_vel[:, None] * (s.pos - start_ball[:, None])).sum(axis=2) > 0
-        touch = ~held[:, None] & (sep <= _CONTACT) & approaching
-        touch[rows, np.clip(ghost, 0, 3)] &= ghost < 0
-        first = np.argmin(np.where(touch, along, np.inf), axis=1)
-        hit = touch.any(axis=1)
-        outcome[hit & (first == 3)] = Outcome.BLOCK
-        hit_att = hit & (first < 2)
-        fa = np.clip(first, 0, 1)
-        trap = hit_att & (new_speed <= c.receive_max_speed) & (u[rows, _U_RECEIVE + fa] < c.receive_probability)
-        holder = np.where(trap, fa, holder)
-        end[rows, fa] |= trap & (act[rows, fa] != ACTION_NONE)
-        bounce = hit & ~trap & (first != 3)
-        fr = np.clip(first, 0, 3)
-        normal = closest[rows, fr] - s.pos[rows, fr]
-        normal /= np.maximum(np.hypot(normal[:, 0], normal[:, 1]), 1e-12)[:, None]
-        vn = (ball_vel * normal).sum(axis=1)
-        bounced_vel = ball_vel - ((1 + c.ball_restitution) * np.minimum(vn, 0.0))[:, None] * normal
-        new_ball = np.where(bounce[:, None], s.pos[rows, fr] + normal * (_CONTACT + 1e-3), new_ball)
-        ball_vel = np.where(bounce[:, None], bounced_vel, ball_vel)
-        h = np.clip(holder, 0, 1)
-        new_ball = np.where(trap[:, None], s.pos[rows, h] + _unit(s.heading[rows, h]) * _CONTACT, new_ball)
-        ball_vel = np.where(trap[:, None], 0.0, ball_vel)
-
-        # -- lines: goal, close, out
-        over_x = np.abs(new_ball[:, 0]) > f.half_length + f.ball_radius
-        over_y = np.abs(new_ball[:, 1]) > f.half_width + f.ball_radius
-        line_x = np.sign(new_ball[:, 0]) * (f.half_length + f.ball_radius)
-        dx = new_ball[:, 0] - ball_before[:, 0]
-        frac = np.clip((line_x - ball_before[:, 0]) / np.where(np.abs(dx) > 1e-12, dx, 1e-12), 0.0, 1.0)
-        cross_y = np.abs(ball_before[:, 1] + frac * (new_ball[:, 1] - ball_before[:, 1]))
-        attacked_end = np.sign(new_ball[:, 0]) == d
-        exits = (over_x | over_y) & (outcome == Outcome.NONE)
-        end_line = over_x & attacked_end & (cross_y <= f.half_width)
-        outcome[exits] = Outcome.OUT
-        outcome[exits & end_line & (cross_y <= f.goal_half_width + f.close_margin)] = Outcome.CLOSE
-        outcome[exits & end_line & (cross_y < f.goal_half_width)] = Outcome.GOAL
-
-        ghost_gap = np.hypot(*(new_ball - s.pos[rows, np.clip(ghost, 0, 3)]).T)
-        s.ghost[:] = np.where((ghost >= 0) & (ghost_gap <= _CONTACT) & (holder < 0), ghost, -1)
-        s.ball[:] = new_ball
-        s.ball_vel[:] = ball_vel
-        s.holder[:] = holder
-        s.step += 1
-        outcome[(outcome == Outcome.NONE) & (s.step * dt >= c.time_limit - 1e-9)] = Outcome.TIMEOUT
-
-        # -- bookkeeping: ended actions ask for a decision; ended trials freeze
-        end &= acting
-        s.action[end] = ACTION_NONE
-        s.must_decide |= end
-        s.decision_step[end] = np.broadcast_to(s.step[:, None], end.shape)[end]
-        ended = outcome != Outcome.NONE
-        s.outcome[:] = outcome
-        s.done[:] = ended
-        s.must_decide[ended] = False
-        s.action[ended] = ACTION_NONE
-        return _REWARD[outcome], ended
-
-    def _aim_points(self, s: FieldArrays, goal: np.ndarray, d: np.ndarray, mate: np.ndarray) -> np.ndarray:
-        """Where each attacker's kick or pass would go: the goal corner whose line from
-        the ball passes farthest from the goalie, or the teammate."""
-        inset = FIELD.goal_half_width - self.config.kick_aim_margin
-        corners = goal[:, None] + np.array([[0.0, inset], [0.0, -inset]])  # (n, 2, 2)
-        line = corners - s.ball[:, None]
-        rel = s.pos[:, None, 3] - s.ball[:, None]
-        along = np.clip((rel * line).sum(-1) / np.maximum((line**2).sum(-1), 1e-12), 0.0, 1.0)
-        clearance = np.hypot(*(rel - along[..., None] * line).transpose(2, 0, 1))
-        corner = corners[np.arange(len(goal)), np.argmax(clearance, axis=1)]
-        return np.where((s.action == A.PASS)[..., None], mate, corner[:, None])
-
-    def _separate(self, pos: np.ndarray, regions: np.ndarray) -> None:
-        """Push overlapping robots apart, keeping each where it may stand.
-
-        Attackers share an overlap between them; an attacker gives way to an
-        opponent, and an opponent gives way to an attacker the carpet's edge pins.
-        (The defender's and goalie's regions are too far apart for them to meet.)
-        """
-        f = FIELD
-        gap = 2 * f.robot_radius
-        carpet = np.array([f.carpet_half_length - f.robot_radius, f.carpet_half_width - f.robot_radius])
-
-        def parting(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            """Unit vector from b to a and the overlap, for arrays of positions."""
-            delta = a - b
-            dist = np.hypot(delta[..., 0], delta[..., 1])
-            # Coincident robots part along x (any fixed direction would do).
-            nrm = np.where(dist[..., None] > 1e-9, delta / np.maximum(dist, 1e-9)[..., None], (1.0, 0.0))
-            return nrm, np.maximum(gap - dist, 0.0)[..., None]
-
-        for _ in range(3):
-            for o in (2, 3):
-                nrm, overlap = parting(pos[:, :2], pos[:, o : o + 1])
-                pos[:, :2] += nrm * overlap
-            pos[:, :2] = np.clip(pos[:, :2], -carpet, carpet)
-            for o in (2, 3):
-                nrm, overlap = parting(pos[:, o : o + 1], pos[:, :2])
-                pos[:, o] += (nrm * overlap).sum(axis=1)
-            pos[:, 2:] = np.clip(pos[:, 2:], regions[:, :, 0], regions[:, :, 1])
-            # An attacker in contact with an opponent cannot give way to its teammate.
-            to_opponents = pos[:, :2, None] - pos[:, None, 2:]
-            stuck = (np.hypot(to_opponents[..., 0], to_opponents[..., 1]) < gap + 1e-6).any(axis=2)
-            share = np.where(stuck[:, :1] == stuck[:, 1:], 0.5, np.where(stuck[:, :1], 0.0, 1.0))  # attacker1's share
-            nrm, overlap = parting(pos[:, 1], pos[:, 0])
-            pos[:, 0] -= share * nrm * overlap
-            pos[:, 1] += (1.0 - share) * nrm * overlap
-            pos[:, :2] = np.clip(pos[:, :2], -carpet, carpet)

@@ -1,0 +1,412 @@
+"""The tick of the soccer rules, compiled with numba: the one implementation of the rules.
+
+:class:`cbharl_sim.soccer.SoccerBatch` owns the state arrays and calls
+:func:`advance` once per tick for the whole batch. The kernel is plain scalar
+code, one field at a time, so a field's trajectory cannot depend on the batch
+it runs in; it reads its random draws from the per-field blocks the batch
+prepares (a fixed number per tick, see ``U_*`` and ``N_*``).
+
+The semantics are documented in :mod:`cbharl_sim.soccer`; this module is pure
+Python + numpy + numba (no rclpy).
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+
+import numba
+import numpy as np
+
+from cbharl_sim.config import FIELD, SimConfig
+from cbharl_sim.vocabulary import ACTION_NONE, Action, Outcome
+
+# Per-tick draws of one field, by column (+ attacker index where there are two).
+U_GRAB, U_MISKICK, U_LOSS, U_RECEIVE, U_SPIN = 0, 2, 4, 6, 8
+U_STEAL, U_CLEAR_SIDE = 10, 11
+N_UNIFORM = 12
+N_KICK_ANGLE, N_KICK_SPEED = 0, 2
+N_CLEAR_ANGLE, N_CLEAR_SPEED = 4, 5
+N_NORMAL = 6
+
+NONE = ACTION_NONE
+WAIT, GET_BALL, DRIBBLE, DODGE_LEFT, DODGE_RIGHT, KICK, PASS, SUPPORT = (int(a) for a in Action)
+O_NONE, O_GOAL, O_CLOSE, O_BLOCK, O_OUT, O_TIMEOUT = (int(o) for o in Outcome)
+
+HALF_LENGTH, HALF_WIDTH = FIELD.half_length, FIELD.half_width
+CARPET_X = FIELD.carpet_half_length - FIELD.robot_radius
+CARPET_Y = FIELD.carpet_half_width - FIELD.robot_radius
+GOAL_HALF_WIDTH, CLOSE_MARGIN, BALL_RADIUS = FIELD.goal_half_width, FIELD.close_margin, FIELD.ball_radius
+PENALTY_DEPTH, PENALTY_HALF_WIDTH = FIELD.penalty_depth, FIELD.penalty_half_width
+ROBOT_GAP = 2 * FIELD.robot_radius
+CONTACT = FIELD.robot_radius + FIELD.ball_radius
+SUPPORT_X_LIMIT = HALF_LENGTH - 0.75  # support spots stay out of the penalty areas
+SUPPORT_Y_LIMIT = HALF_WIDTH - 0.2
+
+#: The config as numba reads it (a namedtuple of floats, one per SimConfig field).
+Params = collections.namedtuple("Params", [f.name for f in dataclasses.fields(SimConfig)])
+
+
+def params(config: SimConfig) -> Params:
+    return Params(**{k: float(v) for k, v in dataclasses.asdict(config).items()})
+
+
+@numba.njit(cache=True)
+def _wrap(a):
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@numba.njit(cache=True)
+def home_region(p, d, robot):
+    """(x_lo, y_lo, x_hi, y_hi) of the defender's (robot 2) or goalie's (3) region."""
+    if robot == 2:
+        near, far, half = p.defender_near_x, p.defender_far_x, p.defender_half_width
+    else:
+        near, far, half = HALF_LENGTH - PENALTY_DEPTH, HALF_LENGTH, PENALTY_HALF_WIDTH
+    return min(near * d, far * d), -half, max(near * d, far * d), half
+
+
+@numba.njit(cache=True)
+def _inside(x, y, region, margin):
+    return region[0] - margin <= x <= region[2] + margin and region[1] - margin <= y <= region[3] + margin
+
+
+@numba.njit(cache=True)
+def _separate(pos, i, p, d):
+    """Push overlapping robots of field ``i`` apart, keeping each where it may stand.
+
+    Attackers share an overlap between them; an attacker gives way to an
+    opponent, and an opponent gives way to an attacker the carpet's edge pins.
+    (The defender's and goalie's regions are too far apart for them to meet.)
+    """
+    for _ in range(3):
+        for o in (2, 3):
+            for r in (0, 1):
+                dx, dy = pos[i, r, 0] - pos[i, o, 0], pos[i, r, 1] - pos[i, o, 1]
+                dist = math.hypot(dx, dy)
+                if dist < ROBOT_GAP:
+                    nx, ny = (dx / dist, dy / dist) if dist > 1e-9 else (1.0, 0.0)
+                    pos[i, r, 0] += nx * (ROBOT_GAP - dist)
+                    pos[i, r, 1] += ny * (ROBOT_GAP - dist)
+        for r in (0, 1):
+            pos[i, r, 0] = min(max(pos[i, r, 0], -CARPET_X), CARPET_X)
+            pos[i, r, 1] = min(max(pos[i, r, 1], -CARPET_Y), CARPET_Y)
+        for o in (2, 3):
+            for r in (0, 1):
+                dx, dy = pos[i, o, 0] - pos[i, r, 0], pos[i, o, 1] - pos[i, r, 1]
+                dist = math.hypot(dx, dy)
+                if dist < ROBOT_GAP:
+                    nx, ny = (dx / dist, dy / dist) if dist > 1e-9 else (1.0, 0.0)
+                    pos[i, o, 0] += nx * (ROBOT_GAP - dist)
+                    pos[i, o, 1] += ny * (ROBOT_GAP - dist)
+            reg = home_region(p, d, o)
+            pos[i, o, 0] = min(max(pos[i, o, 0], reg[0]), reg[2])
+            pos[i, o, 1] = min(max(pos[i, o, 1], reg[1]), reg[3])
+        # An attacker in contact with an opponent cannot give way to its teammate.
+        stuck0 = stuck1 = False
+        for o in (2, 3):
+            stuck0 |= math.hypot(pos[i, 0, 0] - pos[i, o, 0], pos[i, 0, 1] - pos[i, o, 1]) < ROBOT_GAP + 1e-6
+            stuck1 |= math.hypot(pos[i, 1, 0] - pos[i, o, 0], pos[i, 1, 1] - pos[i, o, 1]) < ROBOT_GAP + 1e-6
+        share = 0.5 if stuck0 == stuck1 else (0.0 if stuck0 else 1.0)  # attacker1's share
+        dx, dy = pos[i, 1, 0] - pos[i, 0, 0], pos[i, 1, 1] - pos[i, 0, 1]
+        dist = math.hypot(dx, dy)
+        if dist < ROBOT_GAP:
+            nx, ny = (dx / dist, dy / dist) if dist > 1e-9 else (1.0, 0.0)
+            overlap = ROBOT_GAP - dist
+            pos[i, 0, 0] -= share * nx * overlap
+            pos[i, 0, 1] -= share * ny * overlap
+            pos[i, 1, 0] += (1 - share) * nx * overlap
+            pos[i, 1, 1] += (1 - share) * ny * overlap
+        for r in (0, 1):
+            pos[i, r, 0] = min(max(pos[i, r, 0], -CARPET_X), CARPET_X)
+            pos[i, r, 1] = min(max(pos[i, r, 1], -CARPET_Y), CARPET_Y)
+
+
+@numba.njit(cache=True)
+def _aim(pos, ball, i, holder, act, gx, margin):
+    """Where the holder's kick goes: the goal corner whose line from the ball passes
+    farthest from the goalie (KICK_TO_GOAL), or the teammate (PASS)."""
+    if act == PASS:
+        return pos[i, 1 - holder, 0], pos[i, 1 - holder, 1]
+    best, best_y = -1.0, 0.0
+    for corner_y in (GOAL_HALF_WIDTH - margin, margin - GOAL_HALF_WIDTH):
+        lx, ly = gx - ball[i, 0], corner_y - ball[i, 1]
+        rx, ry = pos[i, 3, 0] - ball[i, 0], pos[i, 3, 1] - ball[i, 1]
+        t = min(max((rx * lx + ry * ly) / max(lx * lx + ly * ly, 1e-12), 0.0), 1.0)
+        clearance = math.hypot(rx - t * lx, ry - t * ly)
+        if clearance > best:
+            best, best_y = clearance, corner_y
+    return gx, best_y
+
+
+@numba.njit(cache=True)
+def advance(
+    p, ball, ball_vel, pos, vel, heading, holder, ghost, action, action_time, kicked, start,
+    must_decide, decision_step, step, outcome, done, attack_direction, uniform, normal, cursor, reward,
+):  # fmt: skip
+    """One tick of every running field; finished ones (``done``) are left as they are.
+
+    Writes ``reward`` (team reward of the tick, per field) and returns nothing;
+    ``done``/``outcome`` tell which trials ended. Advances each running field's
+    draw ``cursor`` by one row.
+    """
+    dt = p.dt
+    for i in range(ball.shape[0]):
+        reward[i] = 0.0
+        if done[i]:
+            continue
+        u = uniform[i, cursor[i]]
+        z = normal[i, cursor[i]]
+        cursor[i] += 1
+        d = float(attack_direction[i])
+        gx = HALF_LENGTH * d  # attacked goal centre (gx, 0)
+        bx0, by0 = ball[i, 0], ball[i, 1]
+        holder0 = holder[i]
+        result = O_NONE
+        end = np.zeros(2, dtype=np.bool_)
+        running = np.zeros(2, dtype=np.bool_)
+        aim_error = np.zeros(2)
+        old = pos[i].copy()
+
+        # -- attackers: what each action does this tick
+        for r in range(2):
+            a = action[i, r]
+            if a == NONE:
+                continue
+            action_time[i, r] += dt
+            t = action_time[i, r]
+            hold = holder[i] == r
+            mate_holds = holder[i] == 1 - r
+            kick_action = a == KICK or a == PASS
+            needs_ball = (a == DRIBBLE or a == DODGE_LEFT or a == DODGE_RIGHT or kick_action) and not kicked[i, r]
+            cannot = (needs_ball and not hold) or (a == SUPPORT and hold) or (a == GET_BALL and (hold or mate_holds))
+            # (Losing the ball mid-action ends the action at the tick of the loss, below.)
+            if cannot and t >= p.fail_duration:
+                end[r] = True
+            if (a == WAIT and t >= p.wait_duration) or (a == GET_BALL and t >= p.get_ball_timeout):
+                end[r] = True
+            if (a == SUPPORT and t >= p.support_duration) or (kick_action and kicked[i, r] and t >= p.kick_recovery):
+                end[r] = True
+            if cannot:
+                continue
+            running[r] = True
+            mx, my = pos[i, r, 0], pos[i, r, 1]
+            dribbling = a == DRIBBLE or a == DODGE_LEFT or a == DODGE_RIGHT
+            walking = a == GET_BALL or a == SUPPORT
+            aiming = kick_action and not kicked[i, r]
+            goal_angle = math.atan2(-my, gx - mx)
+            walk_dist = 0.0
+            if a == DRIBBLE:
+                desired = goal_angle
+            elif a == DODGE_LEFT:
+                desired = goal_angle + p.dodge_angle
+            elif a == DODGE_RIGHT:
+                desired = goal_angle - p.dodge_angle
+            elif aiming:
+                ax, ay = _aim(pos, ball, i, r, a, gx, p.kick_aim_margin)
+                desired = math.atan2(ay - ball[i, 1], ax - ball[i, 0])
+            elif walking:
+                if a == SUPPORT:
+                    side = 1.0 if my >= ball[i, 1] else -1.0
+                    tx = min(max(ball[i, 0] + d * p.support_advance, -SUPPORT_X_LIMIT), SUPPORT_X_LIMIT)
+                    ty = min(max(ball[i, 1] + side * p.support_lateral, -SUPPORT_Y_LIMIT), SUPPORT_Y_LIMIT)
+                else:
+                    tx, ty = ball[i, 0], ball[i, 1]
+                walk_dist = math.hypot(tx - mx, ty - my)
+                desired = math.atan2(ty - my, tx - mx)
+            else:  # WAIT
+                continue
+            err = _wrap(desired - heading[i, r])
+            turn = min(max(err, -p.turn_rate * dt), p.turn_rate * dt)
+            heading[i, r] = _wrap(heading[i, r] + turn)
+            aim_error[r] = err - turn
+            if dribbling or walking:
+                speed = (p.dribble_speed if dribbling else p.walk_speed) * max(0.0, math.cos(err))
+                if walking:
+                    approach = max(walk_dist - CONTACT, 0.0) if a == GET_BALL else walk_dist
+                    speed = min(speed, approach / dt)
+                pos[i, r, 0] += math.cos(heading[i, r]) * speed * dt
+                pos[i, r, 1] += math.sin(heading[i, r]) * speed * dt
+            if dribbling:
+                dribbled = math.hypot(pos[i, r, 0] - start[i, r, 0], pos[i, r, 1] - start[i, r, 1])
+                to_goal = math.hypot(ball[i, 0] - gx, ball[i, 1])
+                if a == DRIBBLE and (dribbled >= p.dribble_distance or to_goal <= p.dribble_stop_distance):
+                    end[r] = True
+                if a != DRIBBLE and dribbled >= p.dodge_distance:
+                    end[r] = True
+                if t >= p.blocked_after and dribbled < 0.25 * p.dribble_speed * t:
+                    end[r] = True  # blocked by a robot in the way
+
+        # -- opponents: to the ball inside their region; outside, the defender to the
+        # nearest boundary point, the goalie on the ball's line to its goal
+        for o in (2, 3):
+            reg = home_region(p, d, o)
+            tx = min(max(ball[i, 0], reg[0]), reg[2])
+            ty = min(max(ball[i, 1], reg[1]), reg[3])
+            if o == 3 and not _inside(ball[i, 0], ball[i, 1], reg, 0.0):
+                tx = gx - d * p.goalie_depth
+                ty = ball[i, 1] * p.goalie_depth / max(abs(gx - ball[i, 0]), p.goalie_depth)
+                ty = min(max(ty, -GOAL_HALF_WIDTH), GOAL_HALF_WIDTH)
+            dx, dy = tx - pos[i, o, 0], ty - pos[i, o, 1]
+            dist = math.hypot(dx, dy)
+            reach = (p.defender_speed if o == 2 else p.goalie_speed) * dt
+            if dist > reach:
+                dx, dy = dx * reach / dist, dy * reach / dist
+            pos[i, o, 0] += dx
+            pos[i, o, 1] += dy
+        _separate(pos, i, p, d)
+        for k in range(4):
+            vel[i, k, 0] = (pos[i, k, 0] - old[k, 0]) / dt
+            vel[i, k, 1] = (pos[i, k, 1] - old[k, 1]) / dt
+        for o in (2, 3):
+            heading[i, o] = math.atan2(ball[i, 1] - pos[i, o, 1], ball[i, 0] - pos[i, o, 0])
+
+        # -- the ball: a grab, a dribble loss, a kick
+        h = holder[i]
+        vx, vy = ball_vel[i, 0], ball_vel[i, 1]
+        if h < 0 and math.hypot(vx, vy) <= p.receive_max_speed:
+            for r in range(2):
+                gap = math.hypot(ball[i, 0] - pos[i, r, 0], ball[i, 1] - pos[i, r, 1]) - CONTACT
+                if running[r] and action[i, r] == GET_BALL and gap <= p.grab_reach:
+                    end[r] = True
+                    if u[U_GRAB + r] < p.grab_success:
+                        h = r
+                        vx = vy = 0.0
+                    else:  # the grab pushes the ball away
+                        spin = heading[i, r] + (u[U_SPIN] - 0.5) * math.pi
+                        vx, vy = 0.3 * math.cos(spin), 0.3 * math.sin(spin)
+                    break  # both at once: attacker1 goes first
+        release = False
+        if h >= 0 and running[h]:
+            a = action[i, h]
+            if (a == DRIBBLE or a == DODGE_LEFT or a == DODGE_RIGHT) and u[U_LOSS + h] < p.dribble_loss_rate * dt:
+                vx, vy = 0.4 * math.cos(heading[i, h]), 0.4 * math.sin(heading[i, h])
+                end[h] = True
+                release = True
+            elif (a == KICK or a == PASS) and not kicked[i, h] and abs(aim_error[h]) < p.aim_tolerance:
+                ax, ay = _aim(pos, ball, i, h, a, gx, p.kick_aim_margin)
+                noise = p.pass_angle_noise if a == PASS else p.kick_angle_noise
+                direction = math.atan2(ay - ball[i, 1], ax - ball[i, 0]) + noise * z[N_KICK_ANGLE + h]
+                speed = (p.pass_speed if a == PASS else p.kick_speed) * max(0.1, 1 + p.kick_speed_noise * z[N_KICK_SPEED + h])
+                if u[U_MISKICK + h] < p.miskick_probability:
+                    direction = heading[i, h] + (u[U_SPIN + h] - 0.5) * math.pi
+                    speed = 0.4
+                vx, vy = speed * math.cos(direction), speed * math.sin(direction)
+                kicked[i, h] = True
+                release = True
+
+        # -- opponents touch the ball: the defender clears or steals it, the goalie blocks
+        def_gap = math.hypot(bx0 - pos[i, 2, 0], by0 - pos[i, 2, 1]) - CONTACT
+        goalie_gap = math.hypot(bx0 - pos[i, 3, 0], by0 - pos[i, 3, 1]) - CONTACT
+        holding_now = h >= 0 and not release
+        clear = (
+            def_gap <= p.opponent_reach
+            and _inside(bx0, by0, home_region(p, d, 2), CONTACT)
+            and (not holding_now or u[U_STEAL] < p.steal_rate * dt)
+        )
+        stolen = clear and holding_now
+        if stolen and action[i, h] != NONE:
+            end[h] = True
+        if clear:
+            # Straight back would hit the robot in front of the defender: it sweeps to a random side.
+            sweep = 1.0 if u[U_CLEAR_SIDE] < 0.5 else -1.0
+            direction = (math.pi if d > 0 else 0.0) + sweep * p.clear_side_angle + p.clear_angle_noise * z[N_CLEAR_ANGLE]
+            speed = p.clear_speed * max(0.1, 1 + 0.2 * z[N_CLEAR_SPEED])
+            vx, vy = speed * math.cos(direction), speed * math.sin(direction)
+        if release or stolen:
+            ghost[i] = h  # the ball leaves its holder's front, through its body
+        if release or clear:
+            h = -1
+        if goalie_gap <= p.opponent_reach:
+            result = O_BLOCK
+
+        # -- move the ball
+        if h >= 0:
+            nbx = pos[i, h, 0] + math.cos(heading[i, h]) * CONTACT
+            nby = pos[i, h, 1] + math.sin(heading[i, h]) * CONTACT
+            vx, vy = vel[i, h, 0], vel[i, h, 1]
+        else:
+            if holder0 >= 0:  # released this tick: from the front of the robot that held it
+                sx = pos[i, holder0, 0] + math.cos(heading[i, holder0]) * CONTACT
+                sy = pos[i, holder0, 1] + math.sin(heading[i, holder0]) * CONTACT
+            else:
+                sx, sy = ball[i, 0], ball[i, 1]
+            speed = math.hypot(vx, vy)
+            new_speed = max(speed - p.ball_friction * dt, 0.0)
+            if speed > 1e-12:
+                mean = 0.5 * (speed + new_speed) / speed * dt
+                nbx, nby = sx + vx * mean, sy + vy * mean
+                vx, vy = vx * new_speed / speed, vy * new_speed / speed
+            else:
+                nbx, nby = sx, sy
+                vx = vy = 0.0
+            # a free ball meets robots: the goalie blocks, an attacker may trap, others deflect
+            segx, segy = nbx - sx, nby - sy
+            seg2 = max(segx * segx + segy * segy, 1e-12)
+            first, first_t, cx, cy = -1, 2.0, 0.0, 0.0
+            for k in range(4):
+                if k == ghost[i]:
+                    continue
+                rx, ry = pos[i, k, 0] - sx, pos[i, k, 1] - sy
+                tk = min(max((rx * segx + ry * segy) / seg2, 0.0), 1.0)
+                qx, qy = sx + tk * segx, sy + tk * segy
+                approaching = vx * rx + vy * ry > 0
+                if approaching and math.hypot(qx - pos[i, k, 0], qy - pos[i, k, 1]) <= CONTACT and tk < first_t:
+                    first, first_t, cx, cy = k, tk, qx, qy
+            if first == 3:
+                result = O_BLOCK
+            elif first >= 0:
+                trap = first < 2 and new_speed <= p.receive_max_speed and u[U_RECEIVE + first] < p.receive_probability
+                if trap:
+                    h = first
+                    if action[i, h] != NONE:
+                        end[h] = True
+                    nbx = pos[i, h, 0] + math.cos(heading[i, h]) * CONTACT
+                    nby = pos[i, h, 1] + math.sin(heading[i, h]) * CONTACT
+                    vx = vy = 0.0
+                else:
+                    nx, ny = cx - pos[i, first, 0], cy - pos[i, first, 1]
+                    norm = max(math.hypot(nx, ny), 1e-12)
+                    nx, ny = nx / norm, ny / norm
+                    vn = min(vx * nx + vy * ny, 0.0)
+                    vx -= (1 + p.ball_restitution) * vn * nx
+                    vy -= (1 + p.ball_restitution) * vn * ny
+                    nbx = pos[i, first, 0] + nx * (CONTACT + 1e-3)
+                    nby = pos[i, first, 1] + ny * (CONTACT + 1e-3)
+
+        # -- the lines: goal, close, out
+        if result == O_NONE and (abs(nbx) > HALF_LENGTH + BALL_RADIUS or abs(nby) > HALF_WIDTH + BALL_RADIUS):
+            result = O_OUT
+            line_x = math.copysign(HALF_LENGTH + BALL_RADIUS, nbx)
+            if abs(nbx) > HALF_LENGTH + BALL_RADIUS and line_x * d > 0:
+                dx = nbx - bx0
+                frac = min(max((line_x - bx0) / dx, 0.0), 1.0) if abs(dx) > 1e-12 else 1.0
+                cross = abs(by0 + frac * (nby - by0))
+                if cross < GOAL_HALF_WIDTH:
+                    result = O_GOAL
+                elif cross <= GOAL_HALF_WIDTH + CLOSE_MARGIN:
+                    result = O_CLOSE
+
+        if ghost[i] >= 0 and (h >= 0 or math.hypot(nbx - pos[i, ghost[i], 0], nby - pos[i, ghost[i], 1]) > CONTACT):
+            ghost[i] = -1
+        ball[i, 0], ball[i, 1] = nbx, nby
+        ball_vel[i, 0], ball_vel[i, 1] = vx, vy
+        holder[i] = h
+        step[i] += 1
+        if result == O_NONE and step[i] * dt >= p.time_limit - 1e-9:
+            result = O_TIMEOUT
+
+        # -- ended actions ask for a decision; an ended trial freezes
+        for r in range(2):
+            if end[r] and action[i, r] != NONE:
+                action[i, r] = NONE
+                must_decide[i, r] = True
+                decision_step[i, r] = step[i]
+        if result != O_NONE:
+            outcome[i] = result
+            done[i] = True
+            reward[i] = 100.0 if result == O_GOAL else (0.0 if result == O_TIMEOUT else -100.0)
+            for r in range(2):
+                must_decide[i, r] = False
+                action[i, r] = NONE
