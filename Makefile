@@ -23,7 +23,7 @@ BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -path '*/resource/*' \
 	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py
 
-.PHONY: all setup build test run clean
+.PHONY: all setup build test run clean bench-sim
 
 all: setup
 
@@ -60,7 +60,10 @@ test: setup
 	$(WSRUN) $(PY) -m pytest $(PYTEST_ARGS)
 
 run: setup
-	$(WSRUN) $(PY) -m cbharl_sim.demo
+	$(WSRUN) $(PY) -m cbharl_sim.ros.demo
+
+bench-sim: setup
+	$(WSRUN) $(PY) tools/bench_sim.py
 
 # Keeps .venv (slow to remake); `rm -rf .venv` drops it too.
 clean:

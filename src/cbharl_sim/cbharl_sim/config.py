@@ -70,6 +70,9 @@ class SimConfig:
         0.7, "Probability that an attacker traps a rolling ball that reaches it", low=0.0, high=1.0
     )
     receive_max_speed: float = setting(1.6, "Fastest ball an attacker can trap [m/s]", low=0.0, high=5.0)
+    loose_ball_speed: float = setting(
+        0.4, "Speed of a ball that gets away: a failed grab, a dribble loss, a miskick [m/s]", low=0.0, high=2.0
+    )
     # Kicks and passes.
     kick_speed: float = setting(2.2, "Mean initial speed of KICK_TO_GOAL [m/s]", low=0.5, high=5.0)
     pass_speed: float = setting(1.3, "Mean initial speed of PASS [m/s]", low=0.3, high=4.0)
@@ -120,3 +123,29 @@ class SimConfig:
     steal_rate: float = setting(
         1.5, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
     )
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulatorSettings:
+    """How the simulator node runs the rules core (ROS parameters of node ``simulator``)."""
+
+    mode: str = setting(
+        "lockstep",
+        "realtime: one tick per timer period; lockstep: as fast as possible, waiting at each decision for the commands",
+        choices=("realtime", "lockstep"),
+        read_only=True,
+    )
+    rate_hz: float = setting(
+        20.0, "realtime: ticks per wall-clock second (1/dt plays at real speed; more is faster)", low=0.1, high=1000.0
+    )
+    seed: int = setting(0, "Run seed of the field's random streams", low=0, high=2**63 - 1, read_only=True)
+    session: int = setting(0, "Session number, the second part of every stream's seed", low=0, high=1_000_000, read_only=True)
+    attack_direction: int = setting(1, "+1: our attackers attack the goal at +x; -1: the goal at -x", choices=(1, -1), read_only=True)
+    publish_every_tick: bool = setting(
+        False, "lockstep: publish the state (and /clock) at every tick, not only at decisions and trial ends"
+    )
+    republish_period: float = setting(
+        1.0, "lockstep: while waiting for commands, publish the pending state again this often [s]", low=0.05, high=60.0
+    )
+    markers_hz: float = setting(5.0, "Rate of /field_markers for RViz, in wall-clock time; 0 turns them off", low=0.0, high=30.0)
+    max_trials: int = setting(0, "Stop ticking after this many trials (0: never)", low=0, high=10_000_000)

@@ -62,11 +62,12 @@ class SettingSpec:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         if self.type is bool:
             return "true or false"
+        number = "{:d}" if self.type is int else "{:g}"
         parts = []
         if self.low is not None:
-            parts.append(f">= {self.low:g}")
+            parts.append(">= " + number.format(self.low))
         if self.high is not None:
-            parts.append(f"<= {self.high:g}")
+            parts.append("<= " + number.format(self.high))
         kind = "an integer" if self.type is int else "a number" if self.type is float else "a string"
         return kind + (" " + " and ".join(parts) if parts else "")
 

@@ -274,14 +274,14 @@ def advance(
                         h = r
                         vx = vy = 0.0
                     else:  # the grab pushes the ball away
-                        spin = heading[i, r] + (u[U_SPIN] - 0.5) * math.pi
-                        vx, vy = 0.3 * math.cos(spin), 0.3 * math.sin(spin)
+                        spin = heading[i, r] + (u[U_SPIN + r] - 0.5) * math.pi
+                        vx, vy = p.loose_ball_speed * math.cos(spin), p.loose_ball_speed * math.sin(spin)
                     break  # both at once: attacker1 goes first
         release = False
         if h >= 0 and running[h]:
             a = action[i, h]
             if (a == DRIBBLE or a == DODGE_LEFT or a == DODGE_RIGHT) and u[U_LOSS + h] < p.dribble_loss_rate * dt:
-                vx, vy = 0.4 * math.cos(heading[i, h]), 0.4 * math.sin(heading[i, h])
+                vx, vy = p.loose_ball_speed * math.cos(heading[i, h]), p.loose_ball_speed * math.sin(heading[i, h])
                 end[h] = True
                 release = True
             elif (a == KICK or a == PASS) and not kicked[i, h] and abs(aim_error[h]) < p.aim_tolerance:
@@ -291,7 +291,7 @@ def advance(
                 speed = (p.pass_speed if a == PASS else p.kick_speed) * max(0.1, 1 + p.kick_speed_noise * z[N_KICK_SPEED + h])
                 if u[U_MISKICK + h] < p.miskick_probability:
                     direction = heading[i, h] + (u[U_SPIN + h] - 0.5) * math.pi
-                    speed = 0.4
+                    speed = p.loose_ball_speed
                 vx, vy = speed * math.cos(direction), speed * math.sin(direction)
                 kicked[i, h] = True
                 release = True

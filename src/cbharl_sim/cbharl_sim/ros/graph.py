@@ -28,12 +28,14 @@ RESUME = "~/resume"  # private to the simulator
 # Reliable everywhere a lost message would change a learning run; depths cover a
 # burst while a subscriber is busy, volatile because late joiners start fresh.
 
-#: A dropped state would stall a robot that must decide in it; 20 ticks of slack.
+#: A dropped state would stall a robot that must decide in it. Lockstep with
+#: publish_every_tick sends thousands per second: a slower subscriber keeps every
+#: state up to this backlog (measured: 20 lost half of a trial's states).
 FIELD_STATE_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
-    depth=20,
+    depth=1000,
 )
 
 #: A dropped command leaves its robot idle; at most a few are in flight per robot.

@@ -1,0 +1,290 @@
+"""The simulator node: one field of the rules core (:mod:`cbharl_sim.soccer`) on the ROS graph.
+
+Publishes ``/field_state`` (every tick in realtime; at decisions and trial ends in
+lockstep), ``/trial_result``, ``/clock`` (simulated time, also the stamp of every
+message), ``/field_markers`` and ``/diagnostics``; subscribes each attacker's
+``<robot>/command``; serves ``~/reset_trial``, ``~/pause`` and ``~/resume``.
+
+The world owns the tick: service calls and parameter changes are queued and
+applied at the start of the next tick (or, while lockstep waits for commands, at
+once by the same code path). Parameters: :class:`cbharl_sim.config.SimulatorSettings`
+and :class:`cbharl_sim.config.SimConfig`, with descriptions and ranges.
+
+Modes
+    ``realtime``: a wall timer ticks at ``rate_hz``; a robot that must decide
+    stands still until its command arrives. ``lockstep``: ticks run as fast as
+    possible until a robot must decide, then wait for its command for that
+    (trial, step); the pending state is published again every
+    ``republish_period`` so a learner that (re)starts meanwhile receives it. With
+    the same seed and commands, lockstep gives exactly the core's trajectory.
+    In lockstep ``/clock`` jumps from one published state to the next.
+"""
+
+from __future__ import annotations
+
+import collections
+import functools
+import os
+import time
+
+import numpy as np
+import rclpy
+from cbharl_msgs.msg import FieldState, RobotCommand, TrialResult
+from cbharl_msgs.srv import ResetTrial
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from cbharl_sim import ros_env
+from cbharl_sim.config import SimConfig, SimulatorSettings
+from cbharl_sim.ros import graph
+from cbharl_sim.ros.convert import field_state_msg, time_msg, trial_result_msg
+from cbharl_sim.ros.markers import marker_array
+from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
+from cbharl_sim.settings import SettingError
+from cbharl_sim.soccer import SoccerBatch
+from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, ROBOT_NAMES
+
+#: Ticks one lockstep callback may run before it yields to other callbacks.
+TICKS_PER_CALLBACK = 200
+HOUSEKEEPING_PERIOD = 0.05  # [s] lockstep: queued requests and re-publishing while waiting
+DIAGNOSTICS_PERIOD = 1.0  # [s]
+
+
+class SimulatorNode(Node):
+    """One field, ticked by a wall timer (realtime) or by the commands it waits for (lockstep)."""
+
+    def __init__(self) -> None:
+        super().__init__("simulator")
+        self._requests: collections.deque = collections.deque()
+        self._settings = ParameterBinding(self, SimulatorSettings, lambda v: self._requests.append(("settings", v)))
+        self._config = ParameterBinding(self, SimConfig, lambda v: self._requests.append(("config", v)))
+        st = self._settings.value
+        self._lockstep = st.mode == "lockstep"
+        self._batch = SoccerBatch(self._config.value, st.seed, [st.session], st.attack_direction)
+        self._pending: list[int | None] = [None] * N_ATTACKERS
+        self._needs_reset = True  # the first tick starts trial 0
+        self._paused = False
+        self._ticks = 0  # physics ticks since start: the simulated clock
+        self._trials_done = 0
+        self._returns = np.zeros(N_ATTACKERS)
+        self._last_publish = 0.0
+        self._rejected: collections.Counter = collections.Counter()
+
+        self._state_pub = self.create_publisher(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
+        self._result_pub = self.create_publisher(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
+        self._clock_pub = self.create_publisher(Clock, graph.CLOCK, graph.CLOCK_QOS)
+        self._markers_pub = self.create_publisher(MarkerArray, graph.FIELD_MARKERS, graph.MARKERS_QOS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
+        for robot in range(N_ATTACKERS):
+            self.create_subscription(
+                RobotCommand,
+                f"{ROBOT_NAMES[robot]}/{graph.COMMAND}",
+                functools.partial(self._on_command, robot),
+                graph.COMMAND_QOS,
+            )
+        self.create_service(ResetTrial, graph.RESET_TRIAL, self._on_reset)
+        self.create_service(Trigger, graph.PAUSE, self._on_pause)
+        self.create_service(Trigger, graph.RESUME, self._on_resume)
+
+        # Lockstep work is posted through a guard condition: no busy timer while waiting.
+        self._wake = self.create_guard_condition(self._pump)
+        self._tick_timer = None
+        self._markers_timer = None
+        self._start_timers(st)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
+        if self._lockstep:
+            self.create_timer(HOUSEKEEPING_PERIOD, self._pump)
+            self._wake.trigger()
+        self.get_logger().info(
+            f"simulator: {st.mode}, seed {st.seed}, session {st.session}, attack direction {st.attack_direction:+d}, "
+            f"dt {self._config.value.dt} s" + (f", {st.rate_hz} Hz" if not self._lockstep else "")
+        )
+
+    # ------------------------------------------------------------- timers
+    def _start_timers(self, st: SimulatorSettings) -> None:
+        for timer in (self._tick_timer, self._markers_timer):
+            if timer is not None:
+                self.destroy_timer(timer)
+        self._tick_timer = None if self._lockstep else self.create_timer(1.0 / st.rate_hz, self._pump)
+        self._markers_timer = self.create_timer(1.0 / st.markers_hz, self._publish_markers) if st.markers_hz > 0 else None
+
+    # ------------------------------------------------------------- inputs
+    def _on_command(self, robot: int, msg: RobotCommand) -> None:
+        s = self._batch.s
+        name = ROBOT_NAMES[robot]
+        if msg.robot_id != robot:
+            return self._reject("robot_id", f"{name}/command carries robot_id {msg.robot_id}, expected {robot}")
+        if msg.action >= N_ACTIONS:
+            return self._reject("action", f"{name}: action {msg.action} is not one of 0..{N_ACTIONS - 1}")
+        if self._needs_reset or msg.trial != s.trial[0]:
+            return self._reject("stale", f"{name}: command for trial {msg.trial}, the current trial is {s.trial[0]}")
+        if not s.must_decide[0, robot]:
+            return self._reject("not_deciding", f"{name}: command at step {msg.step}, but {name} is not deciding")
+        if not s.decision_step[0, robot] <= msg.step <= s.step[0]:
+            return self._reject(
+                "stale",
+                f"{name}: command for step {msg.step}, {name} waits since step {s.decision_step[0, robot]} (now {s.step[0]})",
+            )
+        if self._pending[robot] is not None:
+            return self._reject("duplicate", f"{name}: a command for this decision was already accepted")
+        self._pending[robot] = int(msg.action)
+        if self._lockstep:
+            self._wake.trigger()
+
+    def _reject(self, kind: str, reason: str) -> None:
+        self._rejected[kind] += 1
+        self.get_logger().warn(f"command rejected: {reason}", throttle_duration_sec=1.0)
+
+    def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
+        self._requests.append(("reset", request.seed if request.use_seed else None))
+        response.success = True
+        response.message = "the next tick starts a new trial" + (f" with seed {request.seed}" if request.use_seed else "")
+        self._post()
+        return response
+
+    def _on_pause(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._requests.append(("pause", True))
+        response.success, response.message = True, "pausing at the next tick"
+        self._post()
+        return response
+
+    def _on_resume(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._requests.append(("pause", False))
+        response.success, response.message = True, "resuming at the next tick"
+        self._post()
+        return response
+
+    def _post(self) -> None:
+        if self._lockstep:
+            self._wake.trigger()
+
+    def _apply_requests(self) -> None:
+        while self._requests:
+            kind, value = self._requests.popleft()
+            if kind == "reset":
+                if value is not None:
+                    self._batch.reseed(0, value)
+                self._needs_reset = True
+            elif kind == "pause":
+                self._paused = value
+            elif kind == "config":
+                self._batch.config = value
+            elif kind == "settings":
+                self._start_timers(value)
+
+    # ------------------------------------------------------------- the tick
+    def _waiting(self) -> bool:
+        s = self._batch.s
+        deciding = s.must_decide[0] & ~s.done[0]
+        return bool(any(deciding[r] and self._pending[r] is None for r in range(N_ATTACKERS)))
+
+    def _pump(self) -> None:
+        """Apply queued requests, then tick: once (realtime) or until a robot must decide (lockstep)."""
+        self._apply_requests()
+        if self._paused or self._finished():
+            return
+        if not self._lockstep:
+            self._tick()
+            return
+        for _ in range(TICKS_PER_CALLBACK):
+            if self._waiting():
+                if time.monotonic() - self._last_publish >= self._settings.value.republish_period:
+                    self._publish_state()
+                return
+            self._tick()
+            if self._paused or self._finished():
+                return
+        self._wake.trigger()  # more to do: yield to other callbacks first
+
+    def _finished(self) -> bool:
+        limit = self._settings.value.max_trials
+        return self._needs_reset and limit > 0 and self._trials_done >= limit
+
+    def _tick(self) -> None:
+        batch, s = self._batch, self._batch.s
+        if self._needs_reset:
+            batch.reset([0])
+            self._needs_reset = False
+            self._pending = [None] * N_ATTACKERS
+            self._returns[:] = 0.0
+            self._publish_state()
+            return
+        actions = np.full((1, N_ATTACKERS), -1, dtype=np.int64)
+        for r in range(N_ATTACKERS):
+            if self._pending[r] is not None:
+                actions[0, r] = self._pending[r]
+                self._pending[r] = None
+        result = batch.step(actions)
+        self._ticks += 1
+        self._returns += result.reward[0]
+        ended = bool(result.ended[0])
+        every_tick = not self._lockstep or self._settings.value.publish_every_tick
+        if every_tick or ended or s.must_decide[0].any():
+            self._publish_state()
+        if ended:
+            self._result_pub.publish(
+                trial_result_msg(
+                    s.trial[0], s.outcome[0], s.step[0], batch.config.dt, self._returns, s.decisions[0], self._stamp()
+                )
+            )
+            self._trials_done += 1
+            self._needs_reset = True
+
+    # ------------------------------------------------------------- outputs
+    def _stamp(self):
+        return time_msg(self._ticks * self._batch.config.dt)
+
+    def _publish_state(self) -> None:
+        stamp = self._stamp()
+        self._clock_pub.publish(Clock(clock=stamp))
+        self._state_pub.publish(field_state_msg(self._batch.s, 0, self._batch.config.dt, stamp))
+        self._last_publish = time.monotonic()
+
+    def _publish_markers(self) -> None:
+        regions = self._batch.home_regions(self._batch.s.attack_direction[0])
+        self._markers_pub.publish(marker_array(self._batch.s, 0, regions, self._stamp()))
+
+    def _publish_diagnostics(self) -> None:
+        s = self._batch.s
+        rejected = sum(self._rejected.values())
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK,
+            name=f"{self.get_name()}: commands",
+            hardware_id="cbharl_simulator",
+            message=f"{rejected} commands rejected" if rejected else "no command rejected",
+            values=[KeyValue(key=f"rejected_{kind}", value=str(n)) for kind, n in sorted(self._rejected.items())]
+            + [
+                KeyValue(key="rejected_total", value=str(rejected)),
+                KeyValue(key="ticks", value=str(self._ticks)),
+                KeyValue(key="trial", value=str(s.trial[0])),
+                KeyValue(key="paused", value=str(self._paused)),
+            ],
+        )
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self._stamp()
+        self._diag_pub.publish(array)
+
+
+def main(args: list[str] | None = None) -> None:
+    ros_env.apply_defaults(os.environ)
+    rclpy.init(args=args)
+    try:
+        node = SimulatorNode()
+    except SettingError as err:
+        rclpy.try_shutdown()
+        exit_on_setting_error("simulator", err)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
