@@ -21,7 +21,8 @@ STAMP_BUILD := $(WS)/install/.stamp-build
 # the package directories are symlinked, so edits and new modules need no rebuild.
 BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -path '*/resource/*' \
-	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py
+	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py \
+	src/cbharl_sim/cbharl_sim/config.py tools/gen_params_yaml.py
 
 .PHONY: all setup build test run clean bench-sim
 
@@ -44,6 +45,7 @@ $(STAMP_CMAKE_FIX): $(STAMP_REQUIREMENTS) tools/fix_wheel_cmake.py
 
 define colcon_build
 	$(PY) tools/gen_msg_constants.py --check
+	$(PY) tools/gen_params_yaml.py --check
 	cd $(WS) && env CMAKE_PREFIX_PATH=$(VENV) AMENT_PREFIX_PATH=$(VENV) PATH="$(VENV)/bin:$$PATH" \
 		$(VENV)/bin/colcon build --symlink-install --cmake-args -DPython3_EXECUTABLE=$(PY)
 	touch $(STAMP_BUILD)

@@ -13,6 +13,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
+from visualization_msgs.msg import MarkerArray
 from rosprobe import Probe, simulator_argv
 from std_srvs.srv import Trigger
 
@@ -165,7 +166,11 @@ def test_lockstep_equals_the_core_and_late_joiners_get_the_pending_state(spawn, 
                 pubs[r].publish(RobotCommand(robot_id=r, action=int(actions[r]), trial=msg.trial, step=msg.step))
 
     probe.node.create_subscription(FieldState, graph.FIELD_STATE, answer, graph.FIELD_STATE_QOS)
+    markers = probe.record(MarkerArray, graph.FIELD_MARKERS, graph.MARKERS_QOS)
     probe.spin_until(lambda: len(results) >= 3, 60, "three trials")
-    probe.spin_for(0.3)
+    probe.spin_until(lambda: markers, 5, "the field markers")
     assert seen == play_in_process(3, 3)
     assert [m.trial for _, m in results] == [0, 1, 2]
+    namespaces = {m.ns for m in markers[-1][1].markers}
+    assert namespaces == {"field_lines", "goals", "home_regions", "robots", "labels", "ball"}
+    assert all(m.header.frame_id == "field" for m in markers[-1][1].markers)

@@ -136,3 +136,21 @@ def build(cls: type, values: Mapping[str, Any], where: str = "") -> Any:
     if unknown:
         raise SettingError(f"{where}{unknown[0]} is not a setting of {cls.__name__}; known: {', '.join(specs)}")
     return cls(**{name: specs[name].check(v, where) for name, v in values.items()})
+
+
+def params_yaml(node_name: str, classes: Iterable[type], header: str = "") -> str:
+    """A ROS params file for ``node_name`` holding every setting of ``classes`` at its default.
+
+    Each value carries its description and allowed range as a comment, so the file
+    documents the node; ``tools/gen_params_yaml.py`` writes the shipped files from
+    this and a test keeps them current.
+    """
+    lines = [f"# {line}".rstrip() for line in header.splitlines()]
+    lines += [f"{node_name}:", "  ros__parameters:"]
+    for cls in classes:
+        lines.append(f"    # --- {cls.__name__} ---")
+        for spec in describe(cls):
+            value = spec.default
+            text = ("true" if value else "false") if spec.type is bool else repr(value) if spec.type is not str else value
+            lines.append(f"    {spec.name}: {text}  # {spec.description}; {spec.allowed()}")
+    return "\n".join(lines) + "\n"

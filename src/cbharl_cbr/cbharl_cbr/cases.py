@@ -1,0 +1,44 @@
+"""The case base as arrays: what loading a case file produces and retrieval reads.
+
+A case is Ros's (P, A, K) (paper, section 4; domain notes, "Cases"): P the
+positions of the ball, of our two attackers by role and of the two opponents;
+A one action sequence per role; K the ellipse radii (tau_x, tau_y) of the scope
+around the ball and around each opponent; plus the ball path the solution moves
+the ball along (for the free-path test), an id, a description and the attack
+direction. Roles are ``0`` (``role_a``) and ``1`` (``role_b``); which attacker
+plays which role is decided at retrieval (the cheapest assignment).
+
+Pure Python + numpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+N_ROLES = 2
+OPPONENTS = ("defender", "goalie")
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseBase:
+    """``N`` cases; every array's first axis is the case."""
+
+    ids: tuple[str, ...]  # unique, e.g. "kickoff_centre" or "kickoff_centre@mirror_y"
+    descriptions: tuple[str, ...]
+    attack_direction: np.ndarray  # (N,) int, +1 or -1
+    ball: np.ndarray  # (N, 2) P: ball position [m]
+    roles: np.ndarray  # (N, 2, 2) P: position of role 0 and role 1 [m]
+    opponents: np.ndarray  # (N, 2, 2) P: defender, goalie positions [m]
+    ball_scope: np.ndarray  # (N, 2) K: (tau_x, tau_y) around the ball [m]
+    opponent_scope: np.ndarray  # (N, 2, 2) K: (tau_x, tau_y) around the defender and the goalie [m]
+    ball_path: np.ndarray  # (N, W, 2) waypoints from the ball's position on, padded with the last one
+    ball_path_length: np.ndarray  # (N,) int: how many waypoints are real (>= 1; the first is the ball)
+    sequences: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]  # A: per case, per role, action ids
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def index(self, case_id: str) -> int:
+        return self.ids.index(case_id)
