@@ -167,7 +167,7 @@ def test_lockstep_equals_the_core_and_late_joiners_get_the_pending_state(spawn, 
 
     probe.node.create_subscription(FieldState, graph.FIELD_STATE, answer, graph.FIELD_STATE_QOS)
     markers = probe.record(MarkerArray, graph.FIELD_MARKERS, graph.MARKERS_QOS)
-    probe.spin_until(lambda: len(results) >= 3, 60, "three trials")
+    probe.spin_until(lambda: len(results) >= 3 and seen[-1][:2] == (2, results[-1][1].steps), 60, "three trials")
     probe.spin_until(lambda: markers, 5, "the field markers")
     assert seen == play_in_process(3, 3)
     assert [m.trial for _, m in results] == [0, 1, 2]
