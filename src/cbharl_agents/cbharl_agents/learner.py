@@ -1,0 +1,182 @@
+"""Tabular Q-learning with an injected heuristic: Q-learning, HAQL and CB-HAQL.
+
+One learner for all three algorithms of the paper; they differ only by the
+heuristic action passed to :meth:`QTables.choose` (see :mod:`cbharl_agents.heuristics`):
+
+* the update is Q-learning's (equation 1):
+  ``Q(s,a) <- Q(s,a) + alpha [r + gamma max_a' Q(s',a') - Q(s,a)]``;
+* the choice is equation 4, ``argmax_a [Q(s,a) + xi H(s,a)]`` with probability
+  ``1 - exploration``, a uniformly random action otherwise, where H is equation 5:
+  ``H(s,a) = max_i Q(s,i) - Q(s,a) + eta`` for the heuristic's action, 0 for the
+  others. Without a heuristic action (Q-learning, or no case) H = 0 and the rule
+  is plain epsilon-greedy (equation 2).
+
+Macro-actions make the task a semi-MDP (domain notes, decided): one update per
+decision of a robot, on the reward summed since its previous decision, with
+gamma applied once per decision; at the end of a trial each robot gets its
+terminal update, bootstrapping only after a timeout (a truncation).
+
+Everything is batched: ``L`` independent tables updated in one numpy call. Every
+table draws its initial values and its exploration from its own seeded
+generator (streams ``Q_INIT`` and ``EXPLORATION`` of :mod:`cbharl_sim.seeding`),
+two draws per decision whatever is chosen, so a run is reproducible from its
+seed whatever the batch.
+
+Pure Python + numpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+import numpy as np
+
+from cbharl_sim.settings import setting, validate
+
+_BLOCK = 256  # decisions of draws made ahead per table
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnerConfig:
+    """The learning parameters (paper, section 6; xi decided, domain notes)."""
+
+    alpha: float = setting(0.9, "Learning rate of equation 1", low=0.0, high=1.0)
+    gamma: float = setting(0.9, "Discount factor, applied once per decision", low=0.0, high=0.999)
+    exploration: float = setting(0.2, "Probability of a uniformly random action (equations 2 and 4)", low=0.0, high=1.0)
+    eta: float = setting(1.0, "Margin of the heuristic action over the best Q value (equation 5)", low=0.0, high=100.0)
+    xi: float = setting(1.0, "Weight of the heuristic in the choice (equation 4)", low=0.0, high=100.0)
+    q_init_high: float = setting(1.0, "Q values start uniformly in [0, q_init_high]", low=0.0, high=100.0)
+
+
+class QTables:
+    """``n_tables`` Q-tables of shape (n_states, n_actions), with their exploration draws."""
+
+    def __init__(
+        self,
+        config: LearnerConfig,
+        n_states: int,
+        n_actions: int,
+        q_init: Sequence[np.random.Generator],
+        exploration: Sequence[np.random.Generator],
+    ) -> None:
+        validate(config, "learner config: ")
+        if len(q_init) != len(exploration) or not q_init:
+            raise ValueError("one q_init and one exploration generator per table")
+        self.config = config
+        self.n_actions = n_actions
+        self.q = np.stack([gen.uniform(0.0, config.q_init_high, (n_states, n_actions)) for gen in q_init])
+        self._explore = list(exploration)
+        self._draws = np.empty((len(q_init), _BLOCK, 2))
+        self._cursor = np.zeros(len(q_init), dtype=np.int64)
+        for t in range(len(q_init)):
+            self._refill(t)
+
+    def _refill(self, t: int) -> None:
+        self._draws[t] = self._explore[t].random((_BLOCK, 2))
+        self._cursor[t] = 0
+
+    def heuristic(self, tables: np.ndarray, states: np.ndarray, suggested: np.ndarray) -> np.ndarray:
+        """H of equation 5, ``(n, n_actions)``: zero but for each suggested action (-1: none)."""
+        qs = self.q[tables, states]
+        h = np.zeros_like(qs)
+        rows = np.flatnonzero(suggested >= 0)
+        a = suggested[rows]
+        h[rows, a] = qs[rows].max(axis=1) - qs[rows, a] + self.config.eta
+        return h
+
+    def choose(self, tables: np.ndarray, states: np.ndarray, suggested: np.ndarray) -> np.ndarray:
+        """Equation 4 for each (table, state), with the heuristic's action or -1 (equation 2)."""
+        tables = np.asarray(tables, dtype=np.int64)
+        cur = self._cursor[tables]
+        u = self._draws[tables, cur]
+        self._cursor[tables] = cur + 1
+        for t in tables[cur + 1 == _BLOCK]:
+            self._refill(int(t))
+        values = self.q[tables, states] + self.config.xi * self.heuristic(tables, states, np.asarray(suggested))
+        greedy = np.argmax(values, axis=1)
+        random_action = np.minimum((u[:, 1] * self.n_actions).astype(np.int64), self.n_actions - 1)
+        return np.where(u[:, 0] < self.config.exploration, random_action, greedy)
+
+    def greedy(self, tables: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """The action of highest Q (no heuristic, no exploration): evaluating a learned table."""
+        return np.argmax(self.q[tables, states], axis=1)
+
+    def update(
+        self,
+        tables: np.ndarray,
+        states: np.ndarray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        next_states: np.ndarray,
+        bootstrap: np.ndarray,
+    ) -> np.ndarray:
+        """Equation 1 for each (table, state, action); returns the TD errors."""
+        c = self.config
+        future = np.where(bootstrap, self.q[tables, next_states].max(axis=1), 0.0)
+        td = rewards + c.gamma * future - self.q[tables, states, actions]
+        self.q[tables, states, actions] += c.alpha * td
+        return td
+
+    def draw_state(self) -> dict:
+        """What resumes the exploration draws exactly (for checkpoints)."""
+        return {
+            "generators": [g.bit_generator.state for g in self._explore],
+            "draws": self._draws.copy(),
+            "cursor": self._cursor.copy(),
+        }
+
+    def set_draw_state(self, state: dict) -> None:
+        for gen, st in zip(self._explore, state["generators"]):
+            gen.bit_generator.state = st
+        self._draws[:] = state["draws"]
+        self._cursor[:] = state["cursor"]
+
+
+class RobotLearner:
+    """One attacker's learning on ``B`` fields (table ``i`` learns on field ``i``).
+
+    The semi-MDP bookkeeping of the domain notes: :meth:`decide` first updates the
+    robot's previous decision on each deciding field with the reward summed since
+    (:meth:`add_reward`), then chooses; :meth:`end_trial` gives the terminal update.
+    """
+
+    def __init__(self, tables: QTables, robot: int, encode) -> None:
+        self.tables = tables
+        self.robot = robot
+        self._encode = encode
+        n = tables.q.shape[0]
+        self.pending_state = np.full(n, -1, dtype=np.int64)
+        self.pending_action = np.zeros(n, dtype=np.int64)
+        self.reward_sum = np.zeros(n)
+        self.last_td = np.zeros(n)
+
+    def add_reward(self, rewards: np.ndarray) -> None:
+        """Add each field's team reward of a tick (or of a trial's end)."""
+        self.reward_sum += rewards
+
+    def _update_pending(self, fields: np.ndarray, states: np.ndarray, bootstrap: np.ndarray) -> None:
+        has = self.pending_state[fields] >= 0
+        f = fields[has]
+        if len(f):
+            self.last_td[f] = self.tables.update(
+                f, self.pending_state[f], self.pending_action[f], self.reward_sum[f], states[has], bootstrap[has]
+            )
+
+    def decide(self, obs, fields: np.ndarray, suggested: np.ndarray) -> np.ndarray:
+        """The actions on ``fields`` (where this robot must decide), given the heuristic's suggestions."""
+        fields = np.asarray(fields, dtype=np.int64)
+        states = self._encode(obs, self.robot)[fields]
+        self._update_pending(fields, states, np.ones(len(fields), dtype=bool))
+        actions = self.tables.choose(fields, states, suggested)
+        self.pending_state[fields] = states
+        self.pending_action[fields] = actions
+        self.reward_sum[fields] = 0.0
+        return actions
+
+    def end_trial(self, obs, fields: np.ndarray, bootstrap: np.ndarray) -> None:
+        """The terminal update on ``fields`` whose trial ended (bootstrap after a timeout only)."""
+        fields = np.asarray(fields, dtype=np.int64)
+        self._update_pending(fields, self._encode(obs, self.robot)[fields], np.asarray(bootstrap, dtype=bool))
+        self.pending_state[fields] = -1
+        self.reward_sum[fields] = 0.0
