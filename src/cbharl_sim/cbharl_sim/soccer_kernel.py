@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from cbharl_sim.config import FIELD, SimConfig
-from cbharl_sim.vocabulary import ACTION_NONE, Action, Outcome
+from cbharl_sim.vocabulary import ACTION_NONE, OUTCOME_REWARD, Action, Outcome
 
 # Per-tick draws of one field, by column (+ attacker index where there are two).
 U_GRAB, U_MISKICK, U_LOSS, U_RECEIVE, U_SPIN = 0, 2, 4, 6, 8
@@ -33,6 +33,7 @@ N_NORMAL = 6
 NONE = ACTION_NONE
 WAIT, GET_BALL, DRIBBLE, DODGE_LEFT, DODGE_RIGHT, KICK, PASS, SUPPORT = (int(a) for a in Action)
 O_NONE, O_GOAL, O_CLOSE, O_BLOCK, O_OUT, O_TIMEOUT = (int(o) for o in Outcome)
+REWARD = np.array([OUTCOME_REWARD[o] for o in Outcome])  # by outcome (a compile-time constant)
 
 HALF_LENGTH, HALF_WIDTH = FIELD.half_length, FIELD.half_width
 CARPET_X = FIELD.carpet_half_length - FIELD.robot_radius
@@ -406,7 +407,7 @@ def advance(
         if result != O_NONE:
             outcome[i] = result
             done[i] = True
-            reward[i] = 100.0 if result == O_GOAL else (0.0 if result == O_TIMEOUT else -100.0)
+            reward[i] = REWARD[result]
             for r in range(2):
                 must_decide[i, r] = False
                 action[i, r] = NONE

@@ -1,0 +1,146 @@
+"""Teams of two attackers over ``B`` fields, and the in-process loop that plays them.
+
+A team turns observations into commands (:meth:`act`), hears each tick's team
+reward (:meth:`add_reward`) and the end of each trial (:meth:`end_trial`), in
+exactly the order the ROS graph gives them to the learner nodes: at a decision
+tick each deciding robot updates its previous decision and chooses; at a
+trial's terminal state each robot makes its terminal update. :func:`play` runs
+a team on a :class:`~cbharl_sim.soccer.SoccerBatch`: the experiment engine and
+the lockstep-equivalence test both use it.
+
+Algorithms (:data:`ALGORITHMS`): ``q``, ``haql``, ``cbhaql`` (one learner, three
+heuristic providers) and ``cbr`` (the CBR-alone team). Pure Python + numpy.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+from cbharl_agents import encoder
+from cbharl_agents.heuristics import CaseHeuristic, NoHeuristic, RuleHeuristic
+from cbharl_agents.learner import LearnerConfig, QTables, RobotLearner
+from cbharl_cbr.policy import cbr_actions
+from cbharl_cbr.retrieval import Retriever
+from cbharl_cbr.tracker import TeamCaseTracker
+from cbharl_sim import seeding
+from cbharl_sim.soccer import SoccerBatch
+from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, Outcome
+
+ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
+LEARNING_ALGORITHMS = ("q", "haql", "cbhaql")
+
+
+def robot_tables(config: LearnerConfig, run_seed: int, sessions: Sequence[int], robot: int) -> QTables:
+    """The Q-tables of one robot, one per session, each from its session's own streams."""
+    return QTables(
+        config,
+        encoder.N_STATES,
+        N_ACTIONS,
+        [seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.Q_INIT, robot)) for s in sessions],
+        [seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, robot)) for s in sessions],
+    )
+
+
+class LearningTeam:
+    """Two Q-learners with one heuristic provider: Q-learning, HAQL or CB-HAQL."""
+
+    def __init__(self, heuristic, learners: Sequence[RobotLearner], tracker: TeamCaseTracker | None = None) -> None:
+        self.heuristic = heuristic
+        self.learners = list(learners)
+        self.tracker = tracker
+
+    def act(self, obs, deciding: np.ndarray) -> np.ndarray:
+        actions = np.full(deciding.shape, -1, dtype=np.int64)
+        for robot, learner in enumerate(self.learners):
+            fields = np.flatnonzero(deciding[:, robot])
+            if len(fields):
+                suggested = self.heuristic.suggest(obs, robot, fields)
+                actions[fields, robot] = learner.decide(obs, fields, suggested)
+        return actions
+
+    def add_reward(self, rewards: np.ndarray) -> None:
+        for learner in self.learners:
+            learner.add_reward(rewards)
+
+    def end_trial(self, obs, fields: np.ndarray) -> None:
+        bootstrap = obs.outcome[fields] == Outcome.TIMEOUT
+        for learner in self.learners:
+            learner.end_trial(obs, fields, bootstrap)
+        if self.tracker is not None:
+            self.tracker.end_trial(fields)
+
+
+class CBRTeam:
+    """The paper's CBR row: cases only, with the documented default (:mod:`cbharl_cbr.policy`)."""
+
+    def __init__(self, tracker: TeamCaseTracker) -> None:
+        self.tracker = tracker
+
+    def act(self, obs, deciding: np.ndarray) -> np.ndarray:
+        return cbr_actions(self.tracker, obs, deciding)
+
+    def add_reward(self, rewards: np.ndarray) -> None:
+        pass
+
+    def end_trial(self, obs, fields: np.ndarray) -> None:
+        self.tracker.end_trial(fields)
+
+
+def make_team(
+    algorithm: str,
+    run_seed: int,
+    sessions: Sequence[int],
+    learner_config: LearnerConfig = LearnerConfig(),
+    retriever: Retriever | None = None,
+):
+    """The team of ``algorithm`` on ``len(sessions)`` fields (``retriever`` for cbhaql and cbr)."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+    if algorithm in ("cbhaql", "cbr") and retriever is None:
+        raise ValueError(f"algorithm {algorithm!r} needs a case retriever")
+    tracker = TeamCaseTracker(retriever, len(sessions)) if algorithm in ("cbhaql", "cbr") else None
+    if algorithm == "cbr":
+        return CBRTeam(tracker)
+    heuristic = {"q": NoHeuristic(), "haql": RuleHeuristic(), "cbhaql": CaseHeuristic(tracker)}[algorithm]
+    learners = [
+        RobotLearner(robot_tables(learner_config, run_seed, sessions, robot), robot, encoder.encode)
+        for robot in range(N_ATTACKERS)
+    ]
+    return LearningTeam(heuristic, learners, tracker)
+
+
+def play(
+    batch: SoccerBatch,
+    team,
+    trials: int,
+    on_trial_end: Callable[[np.ndarray], None] | None = None,
+) -> np.ndarray:
+    """Play ``trials`` trials on every field of ``batch``; the outcomes, ``(B, trials)``.
+
+    ``on_trial_end(fields)`` is called after the team's terminal updates, before
+    those fields are reset (e.g. to record per-trial statistics).
+    """
+    n = batch.n_fields
+    outcomes = np.zeros((n, trials), dtype=np.int64)
+    played = np.zeros(n, dtype=np.int64)
+    batch.reset()
+    s = batch.s
+    obs = s.observation()
+    while True:
+        deciding = s.must_decide & ~s.done[:, None]
+        result = batch.step(team.act(obs, deciding) if deciding.any() else None)
+        team.add_reward(result.reward)
+        ended = np.flatnonzero(result.ended)
+        if len(ended):
+            team.end_trial(obs, ended)
+            outcomes[ended, played[ended]] = s.outcome[ended]
+            played[ended] += 1
+            if on_trial_end is not None:
+                on_trial_end(ended)
+            again = ended[played[ended] < trials]
+            if len(again):
+                batch.reset(again)
+            if (played >= trials).all():
+                return outcomes
