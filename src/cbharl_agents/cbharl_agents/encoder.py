@@ -32,6 +32,9 @@ Pure Python + numpy.
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 from cbharl_sim.config import FIELD
@@ -50,34 +53,44 @@ _SIZES = (
     DEFENDER_VALUES,
 )
 N_STATES = int(np.prod(_SIZES))
+HALF_LENGTH, HALF_WIDTH = FIELD.half_length, FIELD.half_width
 
 
-def _band(value: np.ndarray, half_extent: float, bands: int) -> np.ndarray:
+@numba.njit(cache=True)
+def _band(value: float, half_extent: float, bands: int) -> int:
     """Which of ``bands`` equal bands over [-half_extent, half_extent] holds ``value`` (clamped)."""
-    band = np.floor((value + half_extent) / (2 * half_extent) * bands).astype(np.int64)
-    return np.clip(band, 0, bands - 1)
+    band = int(math.floor((value + half_extent) / (2 * half_extent) * bands))
+    return min(max(band, 0), bands - 1)
 
 
-def _cell(xy: np.ndarray, x_bands: int, y_bands: int) -> np.ndarray:
-    return _band(xy[..., 0], FIELD.half_length, x_bands) * y_bands + _band(xy[..., 1], FIELD.half_width, y_bands)
+@numba.njit(cache=True)
+def _encode(ball, pos, holder, attack_direction, robot, out):
+    hl, hw = HALF_LENGTH, HALF_WIDTH
+    for i in range(ball.shape[0]):
+        turn = float(attack_direction[i])  # the attack frame: a half-turn for -x
+        bx, by = ball[i, 0] * turn, ball[i, 1] * turn
+        ball_cell = _band(bx, hl, BALL_X_BANDS) * BALL_Y_BANDS + _band(by, hw, BALL_Y_BANDS)
+        me = _band(pos[i, robot, 0] * turn, hl, POS_X_BANDS) * POS_Y_BANDS + _band(pos[i, robot, 1] * turn, hw, POS_Y_BANDS)
+        mate = _band(pos[i, 1 - robot, 0] * turn, hl, POS_X_BANDS) * POS_Y_BANDS + _band(
+            pos[i, 1 - robot, 1] * turn, hw, POS_Y_BANDS
+        )
+        possession = 0 if holder[i] == robot else (1 if holder[i] == 1 - robot else 2)
+        dx = pos[i, 2, 0] * turn - bx
+        dy = pos[i, 2, 1] * turn - by
+        if 0 < dx <= IN_THE_WAY_DX and abs(dy) < IN_THE_WAY_DY:
+            defender = 0
+        elif dx > 0:
+            defender = 1
+        else:
+            defender = 2
+        state = ball_cell
+        for feature, size in ((me, _SIZES[1]), (mate, _SIZES[2]), (possession, _SIZES[3]), (defender, _SIZES[4])):
+            state = state * size + feature
+        out[i] = state
 
 
 def encode(obs, robot: int) -> np.ndarray:
     """The state index (``0 .. N_STATES-1``) of attacker ``robot`` on each field of ``obs``."""
-    turn = obs.attack_direction.astype(float)[:, None]  # the attack frame: a half-turn for -x
-    ball = obs.ball * turn
-    me = obs.pos[:, robot] * turn
-    mate = obs.pos[:, 1 - robot] * turn
-    defender = obs.pos[:, 2] * turn
-    possession = np.where(obs.holder == robot, 0, np.where(obs.holder == 1 - robot, 1, 2))
-    dx = defender[:, 0] - ball[:, 0]
-    dy = defender[:, 1] - ball[:, 1]
-    defender_where = np.where((dx > 0) & (dx <= IN_THE_WAY_DX) & (np.abs(dy) < IN_THE_WAY_DY), 0, np.where(dx > 0, 1, 2))
-    features = (
-        _cell(ball, BALL_X_BANDS, BALL_Y_BANDS),
-        _cell(me, POS_X_BANDS, POS_Y_BANDS),
-        _cell(mate, POS_X_BANDS, POS_Y_BANDS),
-        possession,
-        defender_where,
-    )
-    return np.ravel_multi_index(features, _SIZES)
+    out = np.empty(len(obs.ball), dtype=np.int64)
+    _encode(obs.ball, obs.pos, obs.holder, obs.attack_direction, robot, out)
+    return out

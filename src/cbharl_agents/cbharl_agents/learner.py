@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Sequence
 
+import numba
 import numpy as np
 
 from cbharl_sim.settings import setting, validate
@@ -47,6 +48,48 @@ class LearnerConfig:
     eta: float = setting(1.0, "Margin of the heuristic action over the best Q value (equation 5)", low=0.0, high=100.0)
     xi: float = setting(1.0, "Weight of the heuristic in the choice (equation 4)", low=0.0, high=100.0)
     q_init_high: float = setting(1.0, "Q values start uniformly in [0, q_init_high]", low=0.0, high=100.0)
+
+
+# The equations as compiled loops: called once per tick with few rows, where numpy's
+# per-call overhead would dominate.
+@numba.njit(cache=True)
+def _heuristic(q, tables, states, suggested, eta, h):
+    for k in range(len(tables)):
+        a = suggested[k]
+        if a >= 0:
+            row = q[tables[k], states[k]]
+            h[k, a] = row.max() - row[a] + eta
+
+
+@numba.njit(cache=True)
+def _choose(q, tables, states, suggested, draws, cursor, exploration, eta, xi, out):
+    n_actions = q.shape[2]
+    for k in range(len(tables)):
+        t = tables[k]
+        u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
+        cursor[t] += 1
+        if u_explore < exploration:
+            out[k] = min(int(u_action * n_actions), n_actions - 1)
+            continue
+        row = q[t, states[k]]
+        best, best_value = 0, -np.inf
+        h_margin = row.max() + eta  # Q(s,a) + H(s,a) of the suggested action when xi = 1
+        for a in range(n_actions):
+            value = row[a]
+            if a == suggested[k]:
+                value += xi * (h_margin - row[a])
+            if value > best_value:
+                best, best_value = a, value
+        out[k] = best
+
+
+@numba.njit(cache=True)
+def _update(q, tables, states, actions, rewards, next_states, bootstrap, alpha, gamma, td):
+    for k in range(len(tables)):
+        t, s, a = tables[k], states[k], actions[k]
+        future = q[t, next_states[k]].max() if bootstrap[k] else 0.0
+        td[k] = rewards[k] + gamma * future - q[t, s, a]
+        q[t, s, a] += alpha * td[k]
 
 
 class QTables:
@@ -78,25 +121,21 @@ class QTables:
 
     def heuristic(self, tables: np.ndarray, states: np.ndarray, suggested: np.ndarray) -> np.ndarray:
         """H of equation 5, ``(n, n_actions)``: zero but for each suggested action (-1: none)."""
-        qs = self.q[tables, states]
-        h = np.zeros_like(qs)
-        rows = np.flatnonzero(suggested >= 0)
-        a = suggested[rows]
-        h[rows, a] = qs[rows].max(axis=1) - qs[rows, a] + self.config.eta
+        h = np.zeros((len(tables), self.n_actions))
+        _heuristic(self.q, np.asarray(tables, np.int64), np.asarray(states, np.int64), np.asarray(suggested, np.int64),
+                   self.config.eta, h)  # fmt: skip
         return h
 
     def choose(self, tables: np.ndarray, states: np.ndarray, suggested: np.ndarray) -> np.ndarray:
         """Equation 4 for each (table, state), with the heuristic's action or -1 (equation 2)."""
         tables = np.asarray(tables, dtype=np.int64)
-        cur = self._cursor[tables]
-        u = self._draws[tables, cur]
-        self._cursor[tables] = cur + 1
-        for t in tables[cur + 1 == _BLOCK]:
+        c = self.config
+        actions = np.empty(len(tables), dtype=np.int64)
+        _choose(self.q, tables, np.asarray(states, np.int64), np.asarray(suggested, np.int64), self._draws, self._cursor,
+                c.exploration, c.eta, c.xi, actions)  # fmt: skip
+        for t in np.unique(tables[self._cursor[tables] == _BLOCK]):
             self._refill(int(t))
-        values = self.q[tables, states] + self.config.xi * self.heuristic(tables, states, np.asarray(suggested))
-        greedy = np.argmax(values, axis=1)
-        random_action = np.minimum((u[:, 1] * self.n_actions).astype(np.int64), self.n_actions - 1)
-        return np.where(u[:, 0] < self.config.exploration, random_action, greedy)
+        return actions
 
     def greedy(self, tables: np.ndarray, states: np.ndarray) -> np.ndarray:
         """The action of highest Q (no heuristic, no exploration): evaluating a learned table."""
@@ -112,10 +151,10 @@ class QTables:
         bootstrap: np.ndarray,
     ) -> np.ndarray:
         """Equation 1 for each (table, state, action); returns the TD errors."""
-        c = self.config
-        future = np.where(bootstrap, self.q[tables, next_states].max(axis=1), 0.0)
-        td = rewards + c.gamma * future - self.q[tables, states, actions]
-        self.q[tables, states, actions] += c.alpha * td
+        td = np.empty(len(tables))
+        _update(self.q, np.asarray(tables, np.int64), np.asarray(states, np.int64), np.asarray(actions, np.int64),
+                np.asarray(rewards, np.float64), np.asarray(next_states, np.int64), np.asarray(bootstrap, np.bool_),
+                self.config.alpha, self.config.gamma, td)  # fmt: skip
         return td
 
     def draw_state(self) -> dict:
