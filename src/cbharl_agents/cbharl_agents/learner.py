@@ -202,20 +202,26 @@ class RobotLearner:
                 f, self.pending_state[f], self.pending_action[f], self.reward_sum[f], states[has], bootstrap[has]
             )
 
-    def decide(self, obs, fields: np.ndarray, suggested: np.ndarray) -> np.ndarray:
-        """The actions on ``fields`` (where this robot must decide), given the heuristic's suggestions."""
+    def decide(self, obs, fields: np.ndarray, suggested: np.ndarray, learning: bool = True, greedy: bool = False) -> np.ndarray:
+        """The actions on ``fields`` (where this robot must decide), given the heuristic's suggestions.
+
+        ``learning=False`` freezes the table (evaluation); ``greedy=True`` chooses
+        the best Q value, without heuristic or exploration.
+        """
         fields = np.asarray(fields, dtype=np.int64)
         states = self._encode(obs, self.robot)[fields]
-        self._update_pending(fields, states, np.ones(len(fields), dtype=bool))
-        actions = self.tables.choose(fields, states, suggested)
+        if learning:
+            self._update_pending(fields, states, np.ones(len(fields), dtype=bool))
+        actions = self.tables.greedy(fields, states) if greedy else self.tables.choose(fields, states, suggested)
         self.pending_state[fields] = states
         self.pending_action[fields] = actions
         self.reward_sum[fields] = 0.0
         return actions
 
-    def end_trial(self, obs, fields: np.ndarray, bootstrap: np.ndarray) -> None:
+    def end_trial(self, obs, fields: np.ndarray, bootstrap: np.ndarray, learning: bool = True) -> None:
         """The terminal update on ``fields`` whose trial ended (bootstrap after a timeout only)."""
         fields = np.asarray(fields, dtype=np.int64)
-        self._update_pending(fields, self._encode(obs, self.robot)[fields], np.asarray(bootstrap, dtype=bool))
+        if learning:
+            self._update_pending(fields, self._encode(obs, self.robot)[fields], np.asarray(bootstrap, dtype=bool))
         self.pending_state[fields] = -1
         self.reward_sum[fields] = 0.0

@@ -44,20 +44,27 @@ def robot_tables(config: LearnerConfig, run_seed: int, sessions: Sequence[int], 
 
 
 class LearningTeam:
-    """Two Q-learners with one heuristic provider: Q-learning, HAQL or CB-HAQL."""
+    """Two Q-learners with one heuristic provider: Q-learning, HAQL or CB-HAQL.
+
+    ``learning`` and ``greedy`` select how it plays: training (the default), or
+    evaluating a frozen table either greedy on Q (no heuristic, no exploration)
+    or as trained (heuristic and exploration on).
+    """
 
     def __init__(self, heuristic, learners: Sequence[RobotLearner], tracker: TeamCaseTracker | None = None) -> None:
         self.heuristic = heuristic
         self.learners = list(learners)
         self.tracker = tracker
+        self.learning = True
+        self.greedy = False
 
     def act(self, obs, deciding: np.ndarray) -> np.ndarray:
         actions = np.full(deciding.shape, -1, dtype=np.int64)
         for robot, learner in enumerate(self.learners):
             fields = np.flatnonzero(deciding[:, robot])
             if len(fields):
-                suggested = self.heuristic.suggest(obs, robot, fields)
-                actions[fields, robot] = learner.decide(obs, fields, suggested)
+                suggested = np.full(len(fields), -1) if self.greedy else self.heuristic.suggest(obs, robot, fields)
+                actions[fields, robot] = learner.decide(obs, fields, suggested, self.learning, self.greedy)
         return actions
 
     def add_reward(self, rewards: np.ndarray) -> None:
@@ -67,7 +74,7 @@ class LearningTeam:
     def end_trial(self, obs, fields: np.ndarray) -> None:
         bootstrap = obs.outcome[fields] == Outcome.TIMEOUT
         for learner in self.learners:
-            learner.end_trial(obs, fields, bootstrap)
+            learner.end_trial(obs, fields, bootstrap, self.learning)
         if self.tracker is not None:
             self.tracker.end_trial(fields)
 

@@ -1,0 +1,161 @@
+"""Calibrate the simulator on the paper's CBR row (Table 4), once; then it is frozen.
+
+The CBR-alone team depends only on the simulator and the case base, not on
+learning, so its outcome rates are the one place where the simulator meets the
+paper: goal 35, close 5, blocked 38, out 22 (%, 500 trials). This tool searches
+the simulator's noise and opponent parameters (:data:`TUNED`, nothing else: not
+the cases, not the learners) for the point where CBR-alone over 500 trials on
+the tuning seed is within 5 points of each number with at most 2% timeouts,
+then measures the row on a different seed and writes both to
+``results/calibration/calibration.json`` (atomically, with the git commit).
+
+Search: a scrambled Sobol sample of the box, then Nelder-Mead from the best
+point; the objective is the largest distance in points to the paper's row (plus
+the timeouts above 2%), on fixed seeds, so it is deterministic.
+
+Usage: python tools/calibrate.py [--tune-seed 1] [--check-seed 2] [--samples 48] [--polish 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.stats import qmc
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+    sys.path.insert(0, str(REPO / "src" / package))
+
+from cbharl_agents.teams import make_team, play  # noqa: E402
+from cbharl_cbr.casebase import load_case_base  # noqa: E402
+from cbharl_cbr.retrieval import Retriever  # noqa: E402
+from cbharl_sim.config import SimConfig  # noqa: E402
+from cbharl_sim.soccer import SoccerBatch  # noqa: E402
+from cbharl_sim.vocabulary import Outcome  # noqa: E402
+
+PAPER_CBR = {"goal": 35.0, "close": 5.0, "block": 38.0, "out": 22.0}
+TOLERANCE = 5.0  # points
+MAX_TIMEOUT = 2.0  # %
+TRIALS = 500
+FIELDS = 50
+
+#: The simulator parameters the calibration may move, with their search ranges.
+TUNED = {
+    "kick_angle_noise": (0.03, 0.35),
+    "goalie_depth": (0.12, 0.5),
+    "opponent_reach": (0.0, 0.12),
+    "goalie_speed": (0.1, 0.35),
+    "defender_speed": (0.1, 0.35),
+    "steal_rate": (0.2, 4.0),
+    "clear_angle_noise": (0.05, 0.8),
+}
+
+
+def configured(point: np.ndarray, base: SimConfig = SimConfig()) -> SimConfig:
+    return dataclasses.replace(base, **{name: float(v) for name, v in zip(TUNED, point)})
+
+
+def cbr_row(config: SimConfig, seed: int, trials: int = TRIALS) -> dict[str, float]:
+    """Outcome percentages of the CBR-alone team over ``trials`` trials."""
+    retriever = Retriever(load_case_base())
+    fields = FIELDS if trials % FIELDS == 0 else 1
+    batch = SoccerBatch(config, seed, range(fields))
+    outcomes = play(batch, make_team("cbr", seed, range(fields), retriever=retriever), trials // fields)
+    return {o.name.lower(): 100.0 * float((outcomes == o).mean()) for o in Outcome if o != Outcome.NONE}
+
+
+def distance(row: dict[str, float]) -> float:
+    """Largest gap to the paper's row in points, plus timeouts above the limit."""
+    return max(abs(row[k] - v) for k, v in PAPER_CBR.items()) + max(0.0, row["timeout"] - MAX_TIMEOUT)
+
+
+def _objective(args: tuple[np.ndarray, int]) -> float:
+    point, seed = args
+    return distance(cbr_row(configured(point), seed))
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def write_json_atomically(path: pathlib.Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+    with os.fdopen(fd, "w") as f:
+        json.dump(data, f, indent=2)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--tune-seed", type=int, default=1)
+    parser.add_argument("--check-seed", type=int, default=2)
+    parser.add_argument("--samples", type=int, default=48, help="Sobol points (a power of 2 is best)")
+    parser.add_argument("--polish", type=int, default=60, help="Nelder-Mead evaluations after the sample")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", default=str(REPO / "results" / "calibration" / "calibration.json"))
+    args = parser.parse_args(argv)
+    lo = np.array([b[0] for b in TUNED.values()])
+    hi = np.array([b[1] for b in TUNED.values()])
+    start = time.time()
+    defaults = np.array([getattr(SimConfig(), name) for name in TUNED])
+    points = np.vstack([defaults, qmc.scale(qmc.Sobol(len(TUNED), scramble=True, seed=args.tune_seed).random(args.samples), lo, hi)])
+    with ProcessPoolExecutor(args.workers) as pool:
+        scores = list(pool.map(_objective, [(p, args.tune_seed) for p in points]))
+    best = points[int(np.argmin(scores))]
+    print(f"sample: best distance {min(scores):.1f} points after {len(points)} evaluations ({time.time() - start:.0f} s)")
+
+    def clipped(x: np.ndarray) -> float:
+        return _objective((np.clip(x, lo, hi), args.tune_seed))
+
+    result = minimize(
+        clipped, best, method="Nelder-Mead", options={"maxfev": args.polish, "initial_simplex": best + _simplex(best, lo, hi)}
+    )
+    tuned = np.clip(result.x if result.fun <= min(scores) else best, lo, hi)
+    config = configured(tuned)
+    tune_row = cbr_row(config, args.tune_seed)
+    check_row = cbr_row(config, args.check_seed)
+    report = {
+        "paper_cbr_row": PAPER_CBR,
+        "tuned_parameters": {name: round(float(v), 4) for name, v in zip(TUNED, tuned)},
+        "tune_seed": args.tune_seed,
+        "tune_row": tune_row,
+        "check_seed": args.check_seed,
+        "check_row": check_row,
+        "check_distance": distance(check_row),
+        "within_tolerance_on_check_seed": distance(check_row) <= TOLERANCE,
+        "trials": TRIALS,
+        "evaluations": len(points) + int(result.nfev),
+        "seconds": round(time.time() - start, 1),
+        "git_commit": git_commit(),
+    }
+    write_json_atomically(pathlib.Path(args.out), report)
+    print(json.dumps(report, indent=2))
+    return 0 if report["within_tolerance_on_check_seed"] else 1
+
+
+def _simplex(best: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """A starting simplex of 15% of each range around ``best`` (inside the box)."""
+    steps = np.diag((hi - lo) * 0.15)
+    toward_inside = np.where(best + 0.15 * (hi - lo) > hi, -1.0, 1.0)
+    return np.vstack([np.zeros_like(best), steps * toward_inside])
+
+
+if __name__ == "__main__":
+    sys.exit(main())
