@@ -22,10 +22,10 @@ Action space
     WAIT (0)       stand still for ``wait_duration`` (keeps the ball if holding it)
     GET_BALL (1)   walk to the ball; on reaching it one grab, which succeeds with
                    ``grab_success`` (else the ball is nudged away and the action fails);
-                   fails at once if the teammate holds the ball; gives up after
-                   ``get_ball_timeout``; a no-op if already holding. A ball
-                   that gets away (failed grab, dribble loss, miskick) rolls off at
-                   ``loose_ball_speed``
+                   gives up after ``get_ball_timeout``; if the teammate or the robot
+                   itself holds the ball, it does nothing and ends after
+                   ``fail_duration``. A ball that gets away (failed grab, dribble
+                   loss, miskick) rolls off at ``loose_ball_speed``
     DRIBBLE_TO_GOAL (2)  needs the ball: walk with it towards the attacked goal at
                    ``dribble_speed`` for ``dribble_distance`` or until the ball is within
                    ``dribble_stop_distance`` of the goal; loses the ball at

@@ -37,8 +37,9 @@ class Action(enum.IntEnum):
     """The attackers' parameter-free macro-actions (shared by cases and learners).
 
     Semantics, durations and noise are documented in :mod:`cbharl_sim.soccer`.
-    "Left" and "right" are relative to the attack direction, so they swap under
-    the y-mirror and not under the x-mirror with the goals swapped.
+    "Left" and "right" are counter-clockwise and clockwise of the line to the
+    attacked goal: they keep their meaning under the half-turn of the field (the
+    same play attacking -x) and swap under any mirror image (y or x).
     """
 
     WAIT = 0
