@@ -5,8 +5,10 @@ positions of the ball, of our two attackers by role and of the two opponents;
 A one action sequence per role; K the ellipse radii (tau_x, tau_y) of the scope
 around the ball and around each opponent; plus the ball path the solution moves
 the ball along (for the free-path test), an id, a description and the attack
-direction. Roles are ``0`` (``role_a``) and ``1`` (``role_b``); which attacker
-plays which role is decided at retrieval (the cheapest assignment).
+direction. Roles are ``0`` and ``1`` (named ``a`` and ``b`` in the case file,
+:data:`ROLE_NAMES`); which attacker plays which role is decided at retrieval
+(the cheapest assignment). :mod:`cbharl_cbr.casebase` loads the case file into
+this form and adds the symmetric images.
 
 Pure Python + numpy.
 """
@@ -18,12 +20,13 @@ import dataclasses
 import numpy as np
 
 N_ROLES = 2
-OPPONENTS = ("defender", "goalie")
+ROLE_NAMES = ("a", "b")  # the roles' names in the case file, by index
+OPPONENTS = ("defender", "goalie")  # the order of the opponent axis (and their names in the case file)
 
 
 @dataclasses.dataclass(frozen=True)
 class CaseBase:
-    """``N`` cases; every array's first axis is the case."""
+    """``N`` cases; every array's first axis is the case (arrays from :mod:`cbharl_cbr.casebase` are read-only)."""
 
     ids: tuple[str, ...]  # unique, e.g. "kickoff_centre" or "kickoff_centre@mirror_y"
     descriptions: tuple[str, ...]
@@ -35,7 +38,7 @@ class CaseBase:
     opponent_scope: np.ndarray  # (N, 2, 2) K: (tau_x, tau_y) around the defender and the goalie [m]
     ball_path: np.ndarray  # (N, W, 2) waypoints from the ball's position on, padded with the last one
     ball_path_length: np.ndarray  # (N,) int: how many waypoints are real (>= 1; the first is the ball)
-    sequences: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]  # A: per case, per role, action ids
+    sequences: tuple[tuple[tuple[int, ...], tuple[int, ...]], ...]  # A: per case, per role, action ids (int(Action))
 
     def __len__(self) -> int:
         return len(self.ids)
