@@ -47,17 +47,25 @@ from cbharl_sim.vocabulary import Outcome  # noqa: E402
 PAPER_CBR = {"goal": 35.0, "close": 5.0, "block": 38.0, "out": 22.0}
 TOLERANCE = 5.0  # points
 MAX_TIMEOUT = 2.0  # %
-TRIALS = 500
+TRIALS = 500  # the paper's CBR row
+TUNE_TRIALS = 1000  # tuning on twice as many keeps the search from fitting one seed's noise
 FIELDS = 50
 
-#: The simulator parameters the calibration may move, with their search ranges.
+#: The simulator parameters the calibration may move (noise and opponents only),
+#: with their search ranges; walking speeds stay AIBO-like (domain notes' floors).
 TUNED = {
     "kick_angle_noise": (0.03, 0.35),
+    "miskick_probability": (0.0, 0.2),
+    "grab_success": (0.6, 1.0),
+    "receive_probability": (0.4, 1.0),
+    "dribble_loss_rate": (0.0, 0.3),
     "goalie_depth": (0.12, 0.5),
     "opponent_reach": (0.0, 0.12),
-    "goalie_speed": (0.1, 0.35),
-    "defender_speed": (0.1, 0.35),
+    "goalie_speed": (0.15, 0.3),
+    "defender_speed": (0.15, 0.3),
     "steal_rate": (0.2, 4.0),
+    "clear_speed": (0.8, 2.5),
+    "clear_side_angle": (0.3, 1.5),
     "clear_angle_noise": (0.05, 0.8),
 }
 
@@ -82,7 +90,7 @@ def distance(row: dict[str, float]) -> float:
 
 def _objective(args: tuple[np.ndarray, int]) -> float:
     point, seed = args
-    return distance(cbr_row(configured(point), seed))
+    return distance(cbr_row(configured(point), seed, TUNE_TRIALS))
 
 
 def git_commit() -> str:
@@ -106,8 +114,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tune-seed", type=int, default=1)
     parser.add_argument("--check-seed", type=int, default=2)
-    parser.add_argument("--samples", type=int, default=48, help="Sobol points (a power of 2 is best)")
-    parser.add_argument("--polish", type=int, default=60, help="Nelder-Mead evaluations after the sample")
+    parser.add_argument("--samples", type=int, default=64, help="Sobol points (a power of 2 is best)")
+    parser.add_argument("--polish", type=int, default=80, help="Nelder-Mead evaluations after the sample")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(REPO / "results" / "calibration" / "calibration.json"))
     args = parser.parse_args(argv)
@@ -129,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     tuned = np.clip(result.x if result.fun <= min(scores) else best, lo, hi)
     config = configured(tuned)
-    tune_row = cbr_row(config, args.tune_seed)
+    tune_row = cbr_row(config, args.tune_seed, TUNE_TRIALS)
     check_row = cbr_row(config, args.check_seed)
     report = {
         "paper_cbr_row": PAPER_CBR,
@@ -140,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         "check_row": check_row,
         "check_distance": distance(check_row),
         "within_tolerance_on_check_seed": distance(check_row) <= TOLERANCE,
-        "trials": TRIALS,
+        "tune_trials": TUNE_TRIALS,
+        "check_trials": TRIALS,
         "evaluations": len(points) + int(result.nfev),
         "seconds": round(time.time() - start, 1),
         "git_commit": git_commit(),
