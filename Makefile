@@ -24,7 +24,7 @@ BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name
 	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py \
 	src/cbharl_sim/cbharl_sim/config.py tools/gen_params_yaml.py
 
-.PHONY: all setup build test run clean bench-sim
+.PHONY: all setup build test run clean bench-sim experiment
 
 all: setup
 
@@ -61,11 +61,18 @@ build: $(STAMP_CMAKE_FIX)
 test: setup
 	$(WSRUN) $(PY) -m pytest $(PYTEST_ARGS)
 
+# The whole graph (simulator, retrieval service, two learners) with CB-HAQL in lockstep:
+# results/cbhaql-seed1/ (per-trial CSV, Q-table checkpoints, learning curve, run.json); see README.
+RUN_TRIALS ?= 400
 run: setup
-	$(WSRUN) $(PY) -m cbharl_sim.ros.demo
+	$(WSRUN) $(PY) -m cbharl_agents.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 --out results/cbhaql-seed1
 
 bench-sim: setup
 	$(WSRUN) $(PY) tools/bench_sim.py
+
+# The paper's experiment, default (paper) configuration: results/experiment-paper/ (see README).
+experiment: setup
+	$(WSRUN) cbharl-experiment
 
 # Keeps .venv (slow to remake); `rm -rf .venv` drops it too.
 clean:

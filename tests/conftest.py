@@ -80,3 +80,20 @@ def spawn():
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
         proc.stdout.close()
+
+
+@pytest.fixture(scope="session", autouse=True)
+def compiled_kernels():
+    """Compile the numba kernels once, before any test starts node processes.
+
+    On a fresh clone numba's cache is empty; without this every node process of a
+    graph test would compile the same kernels at once, minutes on two cores.
+    """
+    import numpy as np
+
+    from cbharl_agents.teams import make_team, play
+    from cbharl_sim.config import SimConfig
+    from cbharl_sim.soccer import SoccerBatch
+
+    play(SoccerBatch(SimConfig(), 0, [0]), make_team("q", 0, [0]), 1)
+    assert np.isfinite(make_team("q", 0, [0]).learners[0].tables.q).all()

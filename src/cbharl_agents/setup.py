@@ -21,6 +21,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
+            "learner = cbharl_agents.ros.learner_node:main",
+            "cbharl-launch = cbharl_agents.ros.launch:main",
+            "cbharl-experiment = cbharl_agents.experiment_cli:main",
         ],
     },
 )

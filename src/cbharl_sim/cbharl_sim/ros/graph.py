@@ -17,7 +17,7 @@ FIELD_MARKERS = "/field_markers"  # visualization_msgs/msg/MarkerArray, the fiel
 CLOCK = "/clock"  # rosgraph_msgs/msg/Clock, simulated time
 DIAGNOSTICS = "/diagnostics"  # diagnostic_msgs/msg/DiagnosticArray
 COMMAND = "command"  # per robot, relative: cbharl_msgs/msg/RobotCommand
-LEARNING_STATS = "learning_stats"  # per robot, relative: the learner's statistics
+LEARNING_STATS = "learning_stats"  # per robot, relative: cbharl_msgs/msg/LearningStats, one per trial per learner
 
 # Services.
 RETRIEVE_CASE = "/retrieve_case"  # cbharl_msgs/srv/RetrieveCase, served by the CBR node

@@ -1,0 +1,228 @@
+"""One attacker's player for a learner node (``B = 1``): its settings, decisions and statistics.
+
+The learner node (:mod:`cbharl_agents.ros.learner_node`) turns messages into calls of
+:class:`RobotAgent`; the agent makes exactly the calls the in-process team
+(:mod:`cbharl_agents.teams`) makes for that robot, so that a lockstep run through the
+ROS graph equals :func:`cbharl_agents.teams.play` of the same seed and session:
+
+* the tables come from :func:`cbharl_agents.teams.robot_tables` for ``[session]``;
+* ``q`` and ``haql`` ask the same heuristic providers (:mod:`cbharl_agents.heuristics`);
+  ``cbhaql`` gets its robot's suggestion from the retrieval service, which asks the
+  team's :class:`~cbharl_cbr.tracker.TeamCaseTracker` exactly as
+  :class:`~cbharl_agents.heuristics.CaseHeuristic` does (one robot's mask);
+* ``cbr`` decides with :func:`cbharl_cbr.policy.cbr_actions` itself, fed the
+  service's suggestion instead of a local tracker (:class:`AnsweredSuggestion`);
+* at a trial's terminal state the robot's reward is the outcome's
+  (:data:`~cbharl_sim.vocabulary.OUTCOME_REWARD`, the only non-zero reward of a trial)
+  and the terminal update bootstraps only after a timeout.
+
+Pure Python + numpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from cbharl_agents import encoder
+from cbharl_agents.heuristics import NoHeuristic, RuleHeuristic
+from cbharl_agents.learner import LearnerConfig, RobotLearner
+from cbharl_agents.teams import ALGORITHMS, LEARNING_ALGORITHMS, robot_tables
+from cbharl_cbr.policy import cbr_actions
+from cbharl_cbr.tracker import NO_SUGGESTION
+from cbharl_sim.seeding import MAX_SEED
+from cbharl_sim.settings import setting
+from cbharl_sim.soccer import Observation
+from cbharl_sim.vocabulary import N_ATTACKERS, OUTCOME_REWARD, Outcome
+
+#: The algorithms whose robots ask the retrieval service at every decision.
+CASE_ALGORITHMS = ("cbhaql", "cbr")
+
+
+@dataclasses.dataclass(frozen=True)
+class LearnerNodeSettings:
+    """How a learner node plays (ROS parameters of node ``learner``, besides :class:`LearnerConfig`)."""
+
+    algorithm: str = setting(
+        "cbhaql", "q: Q-learning; haql: the HAQL rule; cbhaql: case-based heuristics; cbr: cases alone (no learning)",
+        choices=ALGORITHMS, read_only=True,
+    )  # fmt: skip
+    seed: int = setting(0, "Run seed: the robot's Q initialisation and exploration streams", low=0, high=MAX_SEED, read_only=True)
+    session: int = setting(0, "Session number, the second part of every stream's seed", low=0, high=1_000_000, read_only=True)
+    mode: str = setting(
+        "lockstep",
+        "Must equal the simulator's. lockstep: hold each command until the retrieval service answers (deterministic); "
+        "realtime: a late answer means no case for that decision (retrieval_timeout)",
+        choices=("realtime", "lockstep"), read_only=True,
+    )  # fmt: skip
+    retrieval_timeout: float = setting(
+        0.05, "realtime only: decide without a case if /retrieve_case has not answered after this long [s]", low=0.001, high=10.0
+    )
+    retry_period: float = setting(
+        1.0, "lockstep only: ask /retrieve_case the same question again after this long without an answer [s]", low=0.05, high=60.0
+    )
+    checkpoint_dir: str = setting("", "Folder of this robot's checkpoint <robot>.ckpt; empty: no checkpoints", read_only=True)
+    checkpoint_every: int = setting(
+        0, "Save a checkpoint every this many finished trials (0: only at shutdown)", low=0, high=10_000_000
+    )
+    resume: bool = setting(
+        False, "Load <checkpoint_dir>/<robot>.ckpt at start (refused if corrupt or made for another run)", read_only=True
+    )
+
+
+@dataclasses.dataclass
+class TrialStats:
+    """What a :class:`RobotAgent` counts during one trial (the LearningStats message)."""
+
+    decisions: int = 0
+    updates: int = 0
+    abs_td_sum: float = 0.0
+    heuristic_decisions: int = 0
+    suggestions_followed: int = 0
+    retrieval_requests: int = 0
+    cases_found: int = 0
+    retrieval_timeouts: int = 0
+    retrieval_retries: int = 0
+    trial_return: float = 0.0
+    outcome: int = int(Outcome.NONE)
+    # Wall-clock timing, for the graph's latency breakdown (filled in by the node).
+    decision_seconds: float = 0.0  # summed: state received -> command published
+    retrieval_seconds: float = 0.0  # summed: question sent -> answer received
+    retrieval_answers: int = 0
+
+    @property
+    def mean_abs_td_error(self) -> float:
+        return self.abs_td_sum / self.updates if self.updates else 0.0
+
+
+class AnsweredSuggestion:
+    """A stand-in for the team's tracker that gives one robot the retrieval service's answer.
+
+    :func:`cbharl_cbr.policy.cbr_actions` asks its tracker ``suggest(obs, robots)``;
+    this answers with ``action`` (``-1``: none) for ``robot`` on field 0.
+    """
+
+    def __init__(self, robot: int, action: int) -> None:
+        self.robot = robot
+        self.action = int(action)
+
+    def suggest(self, obs, robots) -> np.ndarray:
+        suggestion = np.full((len(obs.ball), N_ATTACKERS), NO_SUGGESTION, dtype=np.int64)
+        suggestion[0, self.robot] = self.action if np.asarray(robots)[0, self.robot] else NO_SUGGESTION
+        return suggestion
+
+
+class RobotAgent:
+    """Attacker ``robot``'s player on one field: decisions, terminal updates, per-trial statistics."""
+
+    _FIELD = np.zeros(1, dtype=np.int64)
+
+    def __init__(self, algorithm: str, robot: int, config: LearnerConfig, seed: int, session: int) -> None:
+        if algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+        if robot not in range(N_ATTACKERS):
+            raise ValueError(f"robot {robot} is not an attacker (0..{N_ATTACKERS - 1})")
+        self.algorithm = algorithm
+        self.robot = robot
+        self.config = config
+        self.seed = int(seed)
+        self.session = int(session)
+        self.learner: RobotLearner | None = None
+        if algorithm in LEARNING_ALGORITHMS:
+            self.learner = RobotLearner(robot_tables(config, seed, [session], robot), robot, encoder.encode)
+        self._heuristic = {"q": NoHeuristic(), "haql": RuleHeuristic()}.get(algorithm)
+        self.trials = 0  # trials finished (terminal update made), resumes included
+        self.stats = TrialStats()
+
+    @property
+    def needs_cases(self) -> bool:
+        """Whether each decision needs the retrieval service's suggestion first."""
+        return self.algorithm in CASE_ALGORITHMS
+
+    @property
+    def in_trial(self) -> bool:
+        """Whether a decision of the current trial awaits its update (a terminal state is due)."""
+        pending = self.learner is not None and bool(self.learner.pending_state[0] >= 0)
+        return pending or self.stats.decisions > 0
+
+    def decide(self, obs, case_suggestion: int = NO_SUGGESTION) -> int:
+        """The robot's action in ``obs`` (B = 1), where it must decide.
+
+        ``case_suggestion`` is the retrieval service's action for this robot (cbhaql,
+        cbr; ``-1``: none); the other algorithms ignore it.
+        """
+        robot, stats = self.robot, self.stats
+        if self.algorithm == "cbr":
+            deciding = np.zeros((1, N_ATTACKERS), dtype=bool)
+            deciding[0, robot] = True
+            suggested = int(case_suggestion)
+            action = int(cbr_actions(AnsweredSuggestion(robot, suggested), obs, deciding)[0, robot])
+        else:
+            if self._heuristic is not None:
+                suggested = int(self._heuristic.suggest(obs, robot, self._FIELD)[0])
+            else:
+                suggested = int(case_suggestion)
+            learner = self.learner
+            updating = bool(learner.pending_state[0] >= 0)
+            action = int(learner.decide(obs, self._FIELD, np.array([suggested], dtype=np.int64))[0])
+            if updating:
+                stats.updates += 1
+                stats.abs_td_sum += abs(float(learner.last_td[0]))
+        stats.decisions += 1
+        if suggested != NO_SUGGESTION:
+            stats.heuristic_decisions += 1
+            stats.suggestions_followed += int(action == suggested)
+        return action
+
+    def end_trial(self, obs) -> TrialStats:
+        """The terminal update at a trial's last state ``obs``; returns the trial's statistics and starts new ones."""
+        outcome = Outcome(int(obs.outcome[0]))
+        reward = OUTCOME_REWARD[outcome]
+        stats = self.stats
+        learner = self.learner
+        if learner is not None:
+            updating = bool(learner.pending_state[0] >= 0)
+            learner.add_reward(np.array([reward]))
+            learner.end_trial(obs, self._FIELD, np.array([outcome == Outcome.TIMEOUT]))
+            if updating:
+                stats.updates += 1
+                stats.abs_td_sum += abs(float(learner.last_td[0]))
+        stats.trial_return += reward
+        stats.outcome = int(outcome)
+        self.trials += 1
+        self.stats = TrialStats()
+        return stats
+
+    def abandon_trial(self) -> None:
+        """Forget the current trial without an update (its end was never seen: a restarted simulator)."""
+        if self.learner is not None:
+            self.learner.pending_state[:] = -1
+            self.learner.reward_sum[:] = 0.0
+        self.stats = TrialStats()
+
+    def warm_up(self) -> None:
+        """Load the compiled kernels (encoder, choice, update) on a throwaway agent, so the first real decision is not slow."""
+        dummy = RobotAgent(self.algorithm, self.robot, self.config, 0, 0)
+        obs = _still_observation()
+        dummy.decide(obs)
+        dummy.decide(obs)
+        obs.outcome[:] = int(Outcome.OUT)
+        obs.done[:] = True
+        dummy.end_trial(obs)
+
+    @property
+    def exploration(self) -> float:
+        return self.learner.tables.config.exploration if self.learner is not None else 0.0
+
+
+def _still_observation() -> Observation:
+    """A made-up observation of one field (everything at the centre spot), for :meth:`RobotAgent.warm_up`."""
+    zeros = np.zeros(1, dtype=np.int64)
+    return Observation(
+        ball=np.zeros((1, 2)), ball_vel=np.zeros((1, 2)), pos=np.zeros((1, 4, 2)), heading=np.zeros((1, 4)),
+        holder=np.full(1, -1, dtype=np.int64), action=np.zeros((1, 2), dtype=np.int64),
+        must_decide=np.ones((1, 2), dtype=bool), decision_step=np.zeros((1, 2), dtype=np.int64),
+        attack_direction=np.ones(1, dtype=np.int64), trial=zeros.copy(), step=zeros.copy(), outcome=zeros.copy(),
+        done=np.zeros(1, dtype=bool),
+    )  # fmt: skip

@@ -1,0 +1,253 @@
+"""Checkpoints of one robot's learning, and the atomic, provenance-stamped files of a run.
+
+A checkpoint holds everything that makes a resumed run equal an uninterrupted one
+(domain notes, "Seeds"): the robot's Q-tables, the state of its exploration draws
+(:meth:`~cbharl_agents.learner.QTables.draw_state`), the semi-MDP bookkeeping of its
+:class:`~cbharl_agents.learner.RobotLearner` (pending state and action, reward summed
+since the last decision, last TD error), the number of trials learned, and what the
+run was: algorithm, learner config, seed, session, robot, git commit. A caller may add
+its own JSON-able ``extra`` (the learner node keeps the decision it last answered).
+
+File format (version 1)::
+
+    {"format": "cbharl-checkpoint", "version": 1, "sha256": "<hex>", "payload_bytes": N}\\n
+    <payload: N bytes, a numpy .npz archive (no pickles)>
+
+The header is one JSON line; the sha256 covers the whole payload, and the payload
+holds every array plus a ``meta`` entry (the JSON above), so any flipped byte,
+truncation or appended garbage is detected before anything is used. :func:`load`
+refuses a corrupt file, or one made for another algorithm, seed, session, robot,
+learner config or table shape, with a one-line :class:`CheckpointError`; it never
+returns a partly checked checkpoint.
+
+Files are written atomically (:func:`atomic_write_bytes`: a temporary file in the
+same folder, flushed and fsync'ed, then ``os.replace``), so a reader or a crash sees
+the old file or the new one, never half of one.
+
+Pure Python + numpy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import hashlib
+import io
+import json
+import os
+import pathlib
+import subprocess
+import tempfile
+from typing import Any, Mapping
+
+import numpy as np
+
+from cbharl_agents.learner import LearnerConfig, RobotLearner
+
+FORMAT = "cbharl-checkpoint"
+VERSION = 1
+_MAX_HEADER = 4096  # bytes: a longer first line is not a checkpoint header
+
+
+class CheckpointError(ValueError):
+    """A checkpoint file that cannot be used; the message (one line) says which and why."""
+
+
+# ---------------------------------------------------------------------- files
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically: temp file in the same folder + fsync + os.replace."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        try:
+            os.unlink(temporary)
+        except FileNotFoundError:
+            pass
+        raise
+    try:  # make the rename itself durable
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)
+        finally:
+            os.close(dir_fd)
+    except OSError:
+        pass
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def git_commit(repo: str | os.PathLike | None = None) -> str:
+    """The commit of the source tree (``+dirty`` if it has local changes), or ``"unknown"``."""
+    where = pathlib.Path(repo) if repo is not None else pathlib.Path(__file__).resolve().parent
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=where, capture_output=True, text=True, timeout=10
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return commit + ("+dirty" if dirty else "")
+
+
+# ---------------------------------------------------------------- checkpoints
+@dataclasses.dataclass
+class Checkpoint:
+    """A loaded, checked checkpoint."""
+
+    meta: dict  # algorithm, seed, session, robot, config, trials, git_commit, created, extra
+    q: np.ndarray  # (tables, states, actions)
+    draw_state: dict  # QTables.draw_state()
+    pending_state: np.ndarray  # (tables,)
+    pending_action: np.ndarray
+    reward_sum: np.ndarray
+    last_td: np.ndarray
+
+    @property
+    def trials(self) -> int:
+        return int(self.meta["trials"])
+
+    @property
+    def extra(self) -> dict:
+        return self.meta.get("extra", {})
+
+    def restore(self, learner: RobotLearner) -> None:
+        """Put the tables, draws and bookkeeping into ``learner`` (of the same shape)."""
+        if learner.tables.q.shape != self.q.shape:
+            raise CheckpointError(f"checkpoint tables have shape {self.q.shape}, the learner's {learner.tables.q.shape}")
+        learner.tables.q[...] = self.q
+        learner.tables.set_draw_state(self.draw_state)
+        learner.pending_state[:] = self.pending_state
+        learner.pending_action[:] = self.pending_action
+        learner.reward_sum[:] = self.reward_sum
+        learner.last_td[:] = self.last_td
+
+
+def _identity(algorithm: str, seed: int, session: int, robot: int, config: LearnerConfig) -> dict:
+    return {
+        "algorithm": str(algorithm),
+        "seed": int(seed),
+        "session": int(session),
+        "robot": int(robot),
+        "config": dataclasses.asdict(config),
+    }
+
+
+def checkpoint_bytes(
+    learner: RobotLearner,
+    *,
+    algorithm: str,
+    seed: int,
+    session: int,
+    config: LearnerConfig,
+    trials: int,
+    extra: Mapping[str, Any] | None = None,
+    commit: str | None = None,
+) -> bytes:
+    """The bytes of a checkpoint of ``learner`` (see the module docstring for the format)."""
+    draws = learner.tables.draw_state()
+    meta = _identity(algorithm, seed, session, learner.robot, config) | {
+        "trials": int(trials),
+        "git_commit": git_commit() if commit is None else commit,
+        "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "generators": draws["generators"],  # PCG64 states: dicts of (big) ints, exact in JSON
+        "extra": dict(extra or {}),
+    }
+    buffer = io.BytesIO()
+    np.savez(
+        buffer,
+        meta=np.frombuffer(json.dumps(meta, sort_keys=True).encode("utf-8"), dtype=np.uint8),
+        q=learner.tables.q,
+        draws=draws["draws"],
+        cursor=draws["cursor"],
+        pending_state=learner.pending_state,
+        pending_action=learner.pending_action,
+        reward_sum=learner.reward_sum,
+        last_td=learner.last_td,
+    )
+    payload = buffer.getvalue()
+    header = {"format": FORMAT, "version": VERSION, "sha256": hashlib.sha256(payload).hexdigest(), "payload_bytes": len(payload)}
+    return json.dumps(header, sort_keys=True).encode("ascii") + b"\n" + payload
+
+
+def save(path: str | os.PathLike, learner: RobotLearner, **kwargs) -> None:
+    """Write a checkpoint of ``learner`` to ``path`` atomically (keywords of :func:`checkpoint_bytes`)."""
+    atomic_write_bytes(path, checkpoint_bytes(learner, **kwargs))
+
+
+def load(
+    path: str | os.PathLike,
+    *,
+    algorithm: str,
+    seed: int,
+    session: int,
+    robot: int,
+    config: LearnerConfig,
+    shape: tuple[int, ...] | None = None,
+) -> Checkpoint:
+    """The checkpoint at ``path``, checked whole and against the run that wants to resume from it.
+
+    Raises :class:`CheckpointError` (one line naming the file) if the file is missing,
+    unreadable, corrupt, or was made for another algorithm, seed, session, robot,
+    learner config or (if given) table shape.
+    """
+    path = pathlib.Path(path)
+    where = f"checkpoint {path}"
+    try:
+        data = path.read_bytes()
+    except OSError as err:
+        raise CheckpointError(f"{where}: cannot read it ({err.strerror or err})") from None
+    newline = data.find(b"\n", 0, _MAX_HEADER)
+    if newline < 0:
+        raise CheckpointError(f"{where}: not a checkpoint (no header line)")
+    try:
+        header = json.loads(data[:newline].decode("ascii"))
+        ok = isinstance(header, dict) and header.get("format") == FORMAT
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        ok = False
+    if not ok:
+        raise CheckpointError(f"{where}: not a checkpoint (bad header line)")
+    if header.get("version") != VERSION:
+        raise CheckpointError(f"{where}: format version {header.get('version')!r}, this code reads version {VERSION}")
+    payload = data[newline + 1 :]
+    if len(payload) != header.get("payload_bytes"):
+        raise CheckpointError(
+            f"{where}: corrupt (payload is {len(payload)} bytes, the header says {header.get('payload_bytes')}; truncated?)"
+        )
+    if hashlib.sha256(payload).hexdigest() != header.get("sha256"):
+        raise CheckpointError(f"{where}: corrupt (sha256 of the payload does not match the header)")
+    try:
+        with np.load(io.BytesIO(payload), allow_pickle=False) as archive:
+            arrays = {name: archive[name] for name in archive.files}
+        meta = json.loads(arrays.pop("meta").tobytes().decode("utf-8"))
+    except Exception as err:  # noqa: BLE001 - a checksummed payload that still does not parse
+        raise CheckpointError(f"{where}: corrupt payload ({type(err).__name__}: {err})") from None
+
+    wanted = _identity(algorithm, seed, session, robot, config)
+    for key, value in wanted.items():
+        if meta.get(key) != value:
+            if key == "config":
+                diff = sorted(k for k in value if meta.get("config", {}).get(k) != value[k])
+                raise CheckpointError(f"{where}: made with another learner config ({', '.join(diff)} differ)")
+            raise CheckpointError(f"{where}: made for {key} {meta.get(key)!r}, this run has {key} {value!r}")
+    if shape is not None and tuple(arrays["q"].shape) != tuple(shape):
+        raise CheckpointError(f"{where}: Q-tables of shape {tuple(arrays['q'].shape)}, expected {tuple(shape)}")
+    return Checkpoint(
+        meta=meta,
+        q=arrays["q"],
+        draw_state={"generators": meta["generators"], "draws": arrays["draws"], "cursor": arrays["cursor"]},
+        pending_state=arrays["pending_state"],
+        pending_action=arrays["pending_action"],
+        reward_sum=arrays["reward_sum"],
+        last_td=arrays["last_td"],
+    )

@@ -1,0 +1,687 @@
+"""cbharl-launch: the whole graph (simulator, retrieval service, two learners) as separate processes.
+
+    cbharl-launch --algorithm cbhaql --trials 300 [--mode lockstep|realtime] [--seed 1] [--out DIR]
+                  [--namespace NS] [--respawn] [--checkpoint-every K] [--no-progress]
+    python -m cbharl_agents.ros.launch ...
+
+A plain Python launcher (``ros2 launch`` is not installable from PyPI). It
+
+1. applies the ROS environment defaults (:mod:`cbharl_sim.ros_env`) and starts every
+   node with the workspace environment, in its own session, with its output in
+   ``<out>/logs/<node>.log`` and its parameters in a params file ``<out>/params/<node>.yaml``;
+2. starts the simulator (``max_trials`` = ``--trials``) and, for cbhaql and cbr, the
+   retrieval service; waits until its own ``/trial_result`` subscription is matched to
+   the simulator and the service answers, so that no trial result is missed (in
+   lockstep nothing moves before the attackers answer); then starts one learner per
+   attacker in its namespace;
+3. shows a live progress line (trial, moving-average goal rate, outcome counts);
+4. stops after ``--trials`` trials (once both learners reported the last one) or on
+   Ctrl-C, as ``ros2 launch`` does: SIGINT to every node, SIGTERM to those left after
+   5 s, SIGKILL after 5 more. The learners save their final checkpoints on the way out.
+   A node that dies before makes the launcher stop the graph and exit 1 naming it,
+   or, with ``--respawn``, start it again (a learner resumes from its checkpoint; a
+   simulator plays the trials left);
+5. writes ``<out>/``: ``trials.csv`` (per trial: outcome, steps, duration, returns,
+   decisions, the learners' statistics), ``checkpoints/attacker{1,2}.ckpt`` (the final
+   Q-tables), ``learning_curve.png`` (moving averages of goal/close/block/out) and
+   ``run.json`` (configs, seed, git commit, command line, nodes, figures), each
+   atomically, and prints the outcome table (first and last 100 trials).
+
+``--namespace NS`` runs the whole graph under ``/NS``: every node's namespace is
+prefixed, and the graph's absolute names (``/field_state``, ``/trial_result``,
+``/retrieve_case``, ``/clock``, ...: every absolute name of :mod:`cbharl_sim.ros.graph`)
+are remapped under it (``-r /field_state:=/NS/field_state``), so two graphs can run in
+one ROS domain without seeing each other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import dataclasses
+import datetime
+import io
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from cbharl_agents.agent import CASE_ALGORITHMS, LearnerNodeSettings
+from cbharl_agents.checkpoint import atomic_write_bytes, atomic_write_text, git_commit
+from cbharl_agents.learner import LearnerConfig
+from cbharl_agents.teams import ALGORITHMS
+from cbharl_cbr.retrieval import RetrievalConfig
+from cbharl_sim import ros_env
+from cbharl_sim.config import SimConfig, SimulatorSettings
+from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES, Outcome
+
+SIGINT_GRACE = 5.0  # [s] after SIGINT, then SIGTERM
+SIGTERM_GRACE = 5.0  # [s] after SIGTERM, then SIGKILL
+START_TIMEOUT = 60.0  # [s] for the simulator and the service to appear
+STATS_TIMEOUT = 10.0  # [s] after the last trial result, for the learners' last statistics
+MAX_RESPAWNS = 5  # per node
+DISCOVERY_SETTLE = 0.5  # [s] realtime: the simulator stays paused this long after it is seen
+REPUBLISH_PERIOD = 0.2  # [s] lockstep: a learner that starts late gets the pending state this soon
+OUTCOMES = (Outcome.GOAL, Outcome.CLOSE, Outcome.BLOCK, Outcome.OUT, Outcome.TIMEOUT)
+WINDOW = 100  # trials: the progress line's and the table's window
+CURVE_WINDOW = 50  # trials: the learning curve's moving average
+
+# Started in each child before its module: the child gets SIGTERM if the launcher dies
+# (Linux PR_SET_PDEATHSIG), so that no node outlives a killed launcher.
+_CHILD = (
+    "import ctypes, runpy, signal, sys\n"
+    "try:\n    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)\nexcept (OSError, AttributeError):\n    pass\n"
+    "module = sys.argv.pop(1)\nsys.argv[0] = module\nrunpy.run_module(module, run_name='__main__', alter_sys=True)\n"
+)
+
+
+# ------------------------------------------------------------------ names and arguments
+def graph_namespace(namespace: str) -> str:
+    """``"field2"`` or ``"/field2/"`` -> ``"/field2"``; ``""`` -> ``""``."""
+    parts = [part for part in namespace.split("/") if part]
+    return "/" + "/".join(parts) if parts else ""
+
+
+def absolute_names() -> list[str]:
+    """Every absolute topic and service name of the graph module (the shared names to remap)."""
+    from cbharl_sim.ros import graph
+
+    return sorted({v for k, v in vars(graph).items() if k.isupper() and isinstance(v, str) and v.startswith("/")})
+
+
+def remap_args(namespace: str) -> list[str]:
+    """``-r /name:=/<ns>/name`` for every shared absolute name; nothing without a namespace."""
+    ns = graph_namespace(namespace)
+    args: list[str] = []
+    if ns:
+        for name in absolute_names():
+            args += ["-r", f"{name}:={ns}{name}"]
+    return args
+
+
+def params_yaml(values: dict) -> str:
+    """A params file for whichever node loads it (key ``/**``), values in YAML."""
+    if not values:
+        return "/**:\n  ros__parameters: {}\n"
+    lines = ["/**:", "  ros__parameters:"]
+    for name, value in values.items():
+        if isinstance(value, bool):
+            text = "true" if value else "false"
+        elif isinstance(value, float):
+            text = repr(float(value))
+        elif isinstance(value, int):
+            text = str(value)
+        else:
+            text = json.dumps(str(value))  # a JSON string is a YAML string
+        lines.append(f"    {name}: {text}")
+    return "\n".join(lines) + "\n"
+
+
+@dataclasses.dataclass
+class NodeSpec:
+    """One node process of the graph."""
+
+    name: str  # for messages and log files: simulator, retrieval, learner_attacker1, ...
+    module: str
+    namespace: str  # the node's namespace ("" = /)
+    params: dict  # written to <out>/params/<name>.yaml
+    extra_params_files: list = dataclasses.field(default_factory=list)
+
+
+class Child:
+    """A running node process."""
+
+    def __init__(self, spec: NodeSpec, argv: list[str], proc: subprocess.Popen) -> None:
+        self.spec, self.argv, self.proc = spec, argv, proc
+        self.respawns = 0
+        self.exit_codes: list[int] = []  # of the processes before the current one
+        self.noticed: int | None = None  # pid whose exit was handled
+
+    def all_exit_codes(self) -> list:
+        """Exit codes of every process of this node so far (None: still running)."""
+        return self.exit_codes + ([] if self.noticed == self.proc.pid else [self.proc.returncode])
+
+
+# ------------------------------------------------------------------ outputs (pure)
+def outcome_name(outcome: int) -> str:
+    return Outcome(outcome).name.lower()
+
+
+def outcome_table(outcomes: list[int], window: int = WINDOW) -> str:
+    """Percentages of each outcome over the first and the last ``window`` trials and over all."""
+    columns = [(f"first {min(window, len(outcomes))}", outcomes[:window]), (f"last {min(window, len(outcomes))}", outcomes[-window:]),
+               (f"all {len(outcomes)}", outcomes)]  # fmt: skip
+    head = f"{'outcome':10s}" + "".join(f"{title:>12s}" for title, _ in columns)
+    lines = [head, "-" * len(head)]
+    for outcome in OUTCOMES:
+        cells = []
+        for _, part in columns:
+            share = 100.0 * sum(o == outcome for o in part) / len(part) if part else 0.0
+            cells.append(f"{share:11.1f}%")
+        lines.append(f"{outcome_name(outcome):10s}" + "".join(cells))
+    to_goal = [sum(o in (Outcome.GOAL, Outcome.CLOSE) for o in part) / len(part) * 100 if part else 0.0 for _, part in columns]
+    lines.append(f"{'to-goal':10s}" + "".join(f"{v:11.1f}%" for v in to_goal))
+    return "\n".join(lines)
+
+
+CSV_FIELDS = ["trial", "outcome", "steps", "duration", "wall_time"] + [
+    f"{what}_{ROBOT_NAMES[r]}"
+    for what in ("return", "decisions", "mean_abs_td", "heuristic_decisions", "suggestions_followed", "cases_found",
+                 "retrieval_timeouts", "retrieval_retries", "decision_latency_ms", "retrieval_latency_ms")
+    for r in range(N_ATTACKERS)
+]  # fmt: skip
+
+
+def trials_csv(rows: list[dict]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=CSV_FIELDS, lineterminator="\n", extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow(row)
+    return buffer.getvalue()
+
+
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Trailing mean over up to ``window`` values (shorter at the start)."""
+    cumulative = np.concatenate([[0.0], np.cumsum(values, dtype=float)])
+    n = np.arange(1, len(values) + 1)
+    start = np.maximum(n - window, 0)
+    return (cumulative[n] - cumulative[start]) / (n - start)
+
+
+def learning_curve_png(outcomes: list[int], title: str) -> bytes:
+    """The moving averages of goal, close, block and out over the trials, as PNG bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    window = CURVE_WINDOW
+    figure = Figure(figsize=(8, 4.5), dpi=100)
+    axes = figure.add_subplot()
+    trials = np.arange(1, len(outcomes) + 1)
+    array = np.asarray(outcomes)
+    colours = {Outcome.GOAL: "tab:green", Outcome.CLOSE: "tab:olive", Outcome.BLOCK: "tab:blue", Outcome.OUT: "tab:red"}
+    for outcome, colour in colours.items():
+        axes.plot(trials, 100 * moving_average(array == outcome, window), color=colour, label=outcome_name(outcome))
+    axes.set_xlabel("trial")
+    axes.set_ylabel(f"% of the last {window} trials")
+    axes.set_xlim(1, max(2, len(outcomes)))
+    axes.grid(alpha=0.3)
+    axes.legend(loc="upper center", ncol=4, frameon=False)
+    axes.set_ylim(0, 105)
+    axes.set_title(title)
+    figure.tight_layout()
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png")
+    return buffer.getvalue()
+
+
+# ------------------------------------------------------------------ the launcher
+class Launcher:
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.ns = graph_namespace(args.namespace)
+        self.out = pathlib.Path(args.out or f"results/{args.algorithm}-seed{args.seed}").resolve()
+        self.children: dict[str, Child] = {}
+        self.rows: list[dict] = []  # one per trial result
+        self.outcomes: list[int] = []
+        self.stats_trial: list[int | None] = [None] * N_ATTACKERS  # trial of each learner's last statistics
+        self.stats: list[list] = [[] for _ in range(N_ATTACKERS)]  # each learner's LearningStats messages
+        self.stopping = False
+        self.interrupted = False
+        self.failed: str | None = None
+        self.env: dict[str, str] = {}
+        self.node = None
+        self.bar = None
+        self.started = time.monotonic()
+        self.first_trial_time: float | None = None
+        self.sim_trials = args.trials  # max_trials of the running simulator
+        self.sim_done = False  # it played them all
+
+    # -------------------------------------------------------------- processes
+    def specs(self) -> list[NodeSpec]:
+        a = self.args
+        ns = self.ns
+        sim = {"mode": a.mode, "seed": a.seed, "session": a.session, "max_trials": a.trials, "rate_hz": float(a.rate_hz)}
+        if a.mode == "lockstep":
+            sim["republish_period"] = REPUBLISH_PERIOD
+        sim["markers_hz"] = float(a.markers_hz if a.markers_hz is not None else (0.0 if a.mode == "lockstep" else 5.0))
+        specs = [NodeSpec("simulator", "cbharl_sim.ros.simulator_node", ns, sim, list(a.sim_params))]
+        if a.algorithm in CASE_ALGORITHMS:
+            retrieval = {"case_file": a.case_file} if a.case_file else {}
+            specs.append(NodeSpec("retrieval", "cbharl_cbr.ros.retrieval_node", ns, retrieval, list(a.retrieval_params)))
+        for r in range(N_ATTACKERS):
+            learner = {
+                "algorithm": a.algorithm, "seed": a.seed, "session": a.session, "mode": a.mode,
+                "checkpoint_dir": str(self.out / "checkpoints"), "checkpoint_every": a.checkpoint_every, "resume": False,
+            }  # fmt: skip
+            specs.append(
+                NodeSpec(f"learner_{ROBOT_NAMES[r]}", "cbharl_agents.ros.learner_node", f"{ns}/{ROBOT_NAMES[r]}", learner,
+                         list(a.learner_params))
+            )  # fmt: skip
+        return specs
+
+    def argv(self, spec: NodeSpec) -> list[str]:
+        params_file = self.out / "params" / f"{spec.name}.yaml"
+        atomic_write_text(params_file, params_yaml(spec.params))
+        ros_args = ["--ros-args"]
+        if spec.namespace:
+            ros_args += ["-r", f"__ns:={spec.namespace}"]
+        ros_args += remap_args(self.ns) + ["--params-file", str(params_file)]
+        for extra in spec.extra_params_files:
+            ros_args += ["--params-file", str(pathlib.Path(extra).resolve())]
+        return [sys.executable, "-c", _CHILD, spec.module, *ros_args]
+
+    def start(self, spec: NodeSpec) -> Child:
+        argv = self.argv(spec)
+        log = open(self.out / "logs" / f"{spec.name}.log", "ab")  # noqa: SIM115 - kept by the child
+        try:
+            proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=self.env,
+                                    start_new_session=True)  # fmt: skip
+        finally:
+            log.close()
+        child = self.children.get(spec.name)
+        if child is None:
+            child = self.children[spec.name] = Child(spec, argv, proc)
+        else:
+            child.argv, child.proc = argv, proc
+        self.say(f"started {spec.name} (pid {proc.pid})")
+        return child
+
+    def say(self, text: str) -> None:
+        if not self.args.quiet:
+            message = f"cbharl-launch: {text}"
+            if self.bar is not None:
+                self.bar.write(message, file=sys.stderr)
+            else:
+                print(message, file=sys.stderr, flush=True)
+
+    def log_tail(self, name: str, lines: int = 8) -> str:
+        try:
+            text = (self.out / "logs" / f"{name}.log").read_text(errors="replace").rstrip().splitlines()
+        except OSError:
+            return ""
+        return "\n".join("    " + line for line in text[-lines:])
+
+    def check_children(self) -> None:
+        """Notice a node that died: respawn it or fail the run."""
+        for name, child in list(self.children.items()):
+            code = child.proc.poll()
+            if code is None or self.stopping or child.noticed == child.proc.pid:
+                continue
+            child.noticed = child.proc.pid
+            child.exit_codes.append(code)
+            what = f"{name} (pid {child.proc.pid}) exited with code {code}"
+            if self.args.respawn and child.respawns < MAX_RESPAWNS:
+                child.respawns += 1
+                spec = child.spec
+                if spec.module.endswith("learner_node"):
+                    ckpt = self.out / "checkpoints" / f"{spec.namespace.rsplit('/', 1)[-1]}.ckpt"
+                    spec.params["resume"] = ckpt.is_file()
+                elif name == "simulator":
+                    left = self.args.trials - len(self.outcomes)
+                    if left <= 0:
+                        continue
+                    spec.params["max_trials"] = left
+                    self.sim_trials, self.sim_done = left, False
+                self.say(f"{what}; respawning it ({child.respawns} of {MAX_RESPAWNS})")
+                self.start(spec)
+                continue
+            self.failed = f"{what} before the run ended" + (f"; its log ends with:\n{self.log_tail(name)}" if self.log_tail(name) else "")
+            return
+
+    def stop(self) -> None:
+        """SIGINT to every node; SIGTERM after SIGINT_GRACE; SIGKILL after SIGTERM_GRACE more."""
+        self.stopping = True
+        running = [c for c in self.children.values() if c.proc.poll() is None]
+        for sig, grace in ((signal.SIGINT, SIGINT_GRACE), (signal.SIGTERM, SIGTERM_GRACE), (signal.SIGKILL, None)):
+            for child in running:
+                try:
+                    os.killpg(child.proc.pid, sig)
+                except ProcessLookupError:
+                    pass
+            if sig != signal.SIGINT:
+                self.say(f"sent {signal.Signals(sig).name} to " + ", ".join(c.spec.name for c in running))
+            deadline = time.monotonic() + (grace if grace is not None else 5.0)
+            while running and time.monotonic() < deadline:
+                running = [c for c in running if c.proc.poll() is None]
+                time.sleep(0.02)
+            if not running:
+                break
+        for child in self.children.values():
+            try:
+                child.proc.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                pass
+
+    # -------------------------------------------------------------- ROS side
+    def make_node(self):
+        import rclpy
+        from cbharl_msgs.msg import LearningStats, TrialResult
+        from cbharl_msgs.srv import RetrieveCase
+        from rclpy.signals import SignalHandlerOptions
+        from std_srvs.srv import Trigger
+
+        from cbharl_sim.ros import graph
+
+        rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+        cli = ["--ros-args", *remap_args(self.ns)] if self.ns else None
+        node = rclpy.create_node("launcher", namespace=self.ns or "/", cli_args=cli, use_global_arguments=False,
+                                 start_parameter_services=False)  # fmt: skip
+        self.result_sub = node.create_subscription(TrialResult, graph.TRIAL_RESULT, self.on_result, graph.TRIAL_RESULT_QOS)
+        self.stats_subs = [
+            node.create_subscription(
+                LearningStats, f"{ROBOT_NAMES[r]}/{graph.LEARNING_STATS}", self.on_stats, graph.LEARNING_STATS_QOS
+            )
+            for r in range(N_ATTACKERS)
+        ]
+        self.service = node.create_client(RetrieveCase, graph.RETRIEVE_CASE)
+        self.pause = node.create_client(Trigger, "simulator/pause")
+        self.resume = node.create_client(Trigger, "simulator/resume")
+        self.node = node
+
+    def spin(self, seconds: float) -> None:
+        import rclpy
+
+        rclpy.spin_once(self.node, timeout_sec=seconds)
+
+    def spin_for(self, seconds: float) -> None:
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and not self.interrupted:
+            self.spin(0.05)
+
+    def call(self, client) -> None:
+        """Call a std_srvs/Trigger service and wait (up to 10 s) for its answer."""
+        from std_srvs.srv import Trigger
+
+        future = client.call_async(Trigger.Request())
+        deadline = time.monotonic() + 10.0
+        while not future.done() and time.monotonic() < deadline and not self.interrupted:
+            self.spin(0.05)
+
+    def on_result(self, msg) -> None:
+        if self.first_trial_time is None:
+            self.first_trial_time = time.monotonic()
+            if msg.trial > 0:
+                self.say(f"missed the results of trials 0..{msg.trial - 1} (the simulator ran ahead of discovery)")
+        if msg.trial + 1 >= self.sim_trials:
+            self.sim_done = True  # the simulator played its max_trials
+        row = {"trial": msg.trial, "outcome": outcome_name(msg.outcome), "steps": msg.steps, "duration": round(msg.duration, 4),
+               "wall_time": round(time.monotonic() - self.started, 4)}  # fmt: skip
+        for r in range(N_ATTACKERS):
+            row[f"return_{ROBOT_NAMES[r]}"] = msg.returns[r] if r < len(msg.returns) else ""
+            row[f"decisions_{ROBOT_NAMES[r]}"] = msg.decisions[r] if r < len(msg.decisions) else ""
+        self.rows.append(row)
+        self.outcomes.append(int(msg.outcome))
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(self.progress_text(), refresh=False)
+
+    def on_stats(self, msg) -> None:
+        r = int(msg.robot_id)
+        if r < N_ATTACKERS:
+            self.stats_trial[r] = int(msg.trial)
+            self.stats[r].append(msg)
+
+    def joined_rows(self) -> list[dict]:
+        """The trial rows with each learner's statistics of that trial.
+
+        A learner's statistics and the simulator's result come on separate topics, in
+        either order; the k-th statistics of trial t go with the k-th result of trial t
+        (a restarted simulator plays trial numbers again).
+        """
+        rows = [dict(row) for row in self.rows]
+        for r in range(N_ATTACKERS):
+            name = ROBOT_NAMES[r]
+            by_key = {}
+            seen: collections.Counter = collections.Counter()
+            for msg in self.stats[r]:
+                by_key[(msg.trial, seen[msg.trial])] = msg
+                seen[msg.trial] += 1
+            seen.clear()
+            for row in rows:
+                msg = by_key.get((row["trial"], seen[row["trial"]]))
+                seen[row["trial"]] += 1
+                if msg is None:
+                    continue
+                row[f"mean_abs_td_{name}"] = round(msg.mean_abs_td_error, 6)
+                row[f"heuristic_decisions_{name}"] = msg.heuristic_decisions
+                row[f"suggestions_followed_{name}"] = msg.suggestions_followed
+                row[f"cases_found_{name}"] = msg.cases_found
+                row[f"retrieval_timeouts_{name}"] = msg.retrieval_timeouts
+                row[f"retrieval_retries_{name}"] = msg.retrieval_retries
+                row[f"decision_latency_ms_{name}"] = round(1e3 * msg.mean_decision_latency, 4)
+                row[f"retrieval_latency_ms_{name}"] = round(1e3 * msg.mean_retrieval_latency, 4)
+        return rows
+
+    def progress_text(self) -> str:
+        recent = self.outcomes[-WINDOW:]
+        goal = 100.0 * sum(o == Outcome.GOAL for o in recent) / len(recent) if recent else 0.0
+        counts = collections.Counter(self.outcomes)
+        return f"goal {goal:4.1f}% (last {len(recent)}) | " + " ".join(f"{outcome_name(o)} {counts[o]}" for o in OUTCOMES)
+
+    def wait_until(self, done, what: str, timeout: float, watch: list[str]) -> bool:
+        deadline = time.monotonic() + timeout
+        while not done():
+            if self.interrupted:
+                return False
+            for name in watch:
+                code = self.children[name].proc.poll()
+                if code is not None:
+                    tail = self.log_tail(name)
+                    self.failed = f"{name} exited with code {code} while starting" + (f"; its log ends with:\n{tail}" if tail else "")
+                    return False
+            if time.monotonic() > deadline:
+                self.failed = f"timed out after {timeout:g} s waiting for {what}"
+                return False
+            self.spin(0.05)
+        return True
+
+    # -------------------------------------------------------------- the run
+    def run(self) -> int:
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        (self.out / "checkpoints").mkdir(parents=True, exist_ok=True)
+        ros_env.apply_defaults(os.environ)
+        try:
+            self.env = ros_env.workspace_environ()
+        except ros_env.WorkspaceError as err:
+            print(f"cbharl-launch: {err}", file=sys.stderr)
+            return 2
+        self.env |= {"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0", "ROS_LOG_DIR": str(self.out / "logs" / "ros")}
+        for stale in [*(self.out / "checkpoints").glob("*.ckpt"), *(self.out / "logs").glob("*.log")]:
+            stale.unlink()  # a new run: the learners start fresh
+        signal.signal(signal.SIGINT, self.on_signal)
+        signal.signal(signal.SIGTERM, self.on_signal)
+        self.make_node()
+        self.commit = git_commit()
+        self.wall_start = datetime.datetime.now(datetime.timezone.utc)
+        code = 1
+        try:
+            code = self.play()
+        finally:
+            self.stop()
+            if self.bar is not None:
+                self.bar.close()
+                self.bar = None
+            self.node.destroy_node()
+            import rclpy
+
+            rclpy.try_shutdown()
+        self.write_outputs()
+        if self.failed:
+            print(f"cbharl-launch: {self.failed}", file=sys.stderr)
+            return 1
+        if self.interrupted:
+            print("cbharl-launch: interrupted; stopped the graph", file=sys.stderr)
+            return 130
+        return code
+
+    def on_signal(self, signum, _frame) -> None:
+        if self.interrupted:
+            return
+        self.interrupted = True
+
+    def play(self) -> int:
+        a = self.args
+        specs = {spec.name: spec for spec in self.specs()}
+        learners = [name for name in specs if name.startswith("learner_")]
+        service = ["retrieval"] if "retrieval" in specs else []
+
+        def simulator_up() -> bool:
+            return self.result_sub.get_publisher_count() > 0
+
+        def learners_up() -> bool:
+            return all(sub.get_publisher_count() > 0 for sub in self.stats_subs)
+
+        if a.mode == "lockstep":
+            # Nothing moves before the attackers answer: the simulator (and the service) first, then the learners.
+            for name in ["simulator", *service]:
+                self.start(specs[name])
+            if not self.wait_until(simulator_up, "the simulator", START_TIMEOUT, ["simulator", *service]):
+                return 1
+            if service and not self.wait_until(self.service.service_is_ready, "the retrieval service", START_TIMEOUT, service):
+                return 1
+            for name in learners:
+                self.start(specs[name])
+        else:
+            # Realtime ticks from the start: the learners (and the service) first, then the simulator.
+            for name in [*service, *learners]:
+                self.start(specs[name])
+            if service and not self.wait_until(self.service.service_is_ready, "the retrieval service", START_TIMEOUT, service):
+                return 1
+            if not self.wait_until(learners_up, "the learners", START_TIMEOUT, [*service, *learners]):
+                return 1
+            # The simulator ticks as soon as it runs: pause it until its results reach this node for sure
+            # (a subscription sees the publisher before the publisher sees the subscription).
+            self.start(specs["simulator"])
+            if not self.wait_until(self.pause.service_is_ready, "the simulator", START_TIMEOUT, ["simulator"]):
+                return 1
+            self.call(self.pause)
+            if not self.wait_until(simulator_up, "the simulator", START_TIMEOUT, ["simulator"]):
+                return 1
+            self.spin_for(DISCOVERY_SETTLE)
+            self.call(self.resume)
+        # Done with waiting for the service: a client left here would get a copy of every answer.
+        self.node.destroy_client(self.service)
+        self.started = time.monotonic()
+        if not a.no_progress:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=a.trials, unit="trial", desc=f"{a.algorithm} {a.mode}", dynamic_ncols=True,
+                            mininterval=0.5, file=sys.stderr)  # fmt: skip
+        last_result = None
+        while not self.interrupted:
+            self.spin(0.05)
+            self.check_children()
+            if self.failed:
+                return 1
+            if len(self.outcomes) >= a.trials or self.sim_done:
+                last_result = last_result or time.monotonic()
+                last = self.rows[-1]["trial"]
+                if all(t == last for t in self.stats_trial):
+                    break
+                if time.monotonic() - last_result > STATS_TIMEOUT:
+                    self.say(f"the learners' statistics of the last trial did not come within {STATS_TIMEOUT:g} s")
+                    break
+        self.ended = time.monotonic()
+        return 0
+
+    # -------------------------------------------------------------- outputs
+    def write_outputs(self) -> None:
+        a = self.args
+        played = len(self.outcomes)
+        wall = getattr(self, "ended", time.monotonic()) - self.started
+        atomic_write_text(self.out / "trials.csv", trials_csv(self.joined_rows()))
+        files = {"trials": "trials.csv", "checkpoints": sorted(f"checkpoints/{p.name}" for p in (self.out / "checkpoints").glob("*.ckpt"))}
+        if played:
+            title = f"{a.algorithm}, seed {a.seed}, session {a.session}, {a.mode}: {played} trials"
+            atomic_write_bytes(self.out / "learning_curve.png", learning_curve_png(self.outcomes, title))
+            files["learning_curve"] = "learning_curve.png"
+        counts = collections.Counter(outcome_name(o) for o in self.outcomes)
+        run = {
+            "command": [sys.executable, "-m", "cbharl_agents.ros.launch", *sys.argv[1:]],
+            "algorithm": a.algorithm,
+            "mode": a.mode,
+            "seed": a.seed,
+            "session": a.session,
+            "namespace": self.ns,
+            "trials_requested": a.trials,
+            "trials_played": played,
+            "git_commit": self.commit,
+            "started": self.wall_start.isoformat(timespec="seconds"),
+            "wall_time_s": round(wall, 3),
+            "trials_per_minute": round(60.0 * played / wall, 1) if wall > 0 else None,
+            "interrupted": self.interrupted,
+            "failed": self.failed,
+            "outcomes": {outcome_name(o): counts[outcome_name(o)] for o in OUTCOMES},
+            "config": {
+                "simulator": dataclasses.asdict(SimConfig()),
+                "simulator_settings": dataclasses.asdict(SimulatorSettings()) | specs_params(self, "simulator"),
+                "learner": dataclasses.asdict(LearnerConfig()),
+                "learner_settings": dataclasses.asdict(LearnerNodeSettings()) | specs_params(self, f"learner_{ROBOT_NAMES[0]}"),
+                "retrieval": dataclasses.asdict(RetrievalConfig()) if a.algorithm in CASE_ALGORITHMS else None,
+                "extra_params_files": {"simulator": a.sim_params, "learner": a.learner_params, "retrieval": a.retrieval_params},
+            },
+            "nodes": {
+                name: {"argv": child.argv, "pid": child.proc.pid, "exit_codes": child.all_exit_codes(), "respawns": child.respawns}
+                for name, child in self.children.items()
+            },
+            "files": files,
+        }
+        atomic_write_text(self.out / "run.json", json.dumps(run, indent=2, default=str) + "\n")
+        if not a.quiet:
+            rate = f", {run['trials_per_minute']} trials/min" if run["trials_per_minute"] else ""
+            print(f"\n{a.algorithm}, seed {a.seed}, {a.mode}: {played} trials in {wall:.1f} s{rate}")
+            if played:
+                print(outcome_table(self.outcomes))
+            written = [files["trials"], *files["checkpoints"], files.get("learning_curve"), "run.json"]
+            print(f"wrote {self.out}/: " + ", ".join(name for name in written if name))
+
+
+def specs_params(launcher: Launcher, name: str) -> dict:
+    child = launcher.children.get(name)
+    return dict(child.spec.params) if child else {}
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog="cbharl-launch", description=__doc__.splitlines()[0])
+    parser.add_argument("--algorithm", choices=ALGORITHMS, default="cbhaql", help="the attackers' algorithm (default cbhaql)")
+    parser.add_argument("--trials", type=int, default=300, help="trials to play (the simulator's max_trials; default 300)")
+    parser.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep",
+                        help="lockstep: as fast as possible, deterministic (default); realtime: for watching")  # fmt: skip
+    parser.add_argument("--rate-hz", type=float, default=20.0, help="realtime: simulator ticks per second (20 = real speed)")
+    parser.add_argument("--markers-hz", type=float, default=None,
+                        help="rate of /field_markers for RViz (default: 5 in realtime, off in lockstep)")  # fmt: skip
+    parser.add_argument("--seed", type=int, default=1, help="run seed of the simulator and the learners (default 1)")
+    parser.add_argument("--session", type=int, default=0, help="session number (default 0)")
+    parser.add_argument("--out", default="", help="output folder (default results/<algorithm>-seed<seed>)")
+    parser.add_argument("--namespace", default="", help="run the whole graph under this extra namespace")
+    parser.add_argument("--respawn", action="store_true", help="start a node that dies again instead of stopping")
+    parser.add_argument("--checkpoint-every", type=int, default=0, help="learners save a checkpoint every K trials (0: at the end)")
+    parser.add_argument("--case-file", default="", help="case file of the retrieval service (default: the installed one)")
+    parser.add_argument("--sim-params", action="append", default=[], metavar="FILE", help="extra params file for the simulator")
+    parser.add_argument("--learner-params", action="append", default=[], metavar="FILE", help="extra params file for the learners")
+    parser.add_argument("--retrieval-params", action="append", default=[], metavar="FILE", help="extra params file for the service")
+    parser.add_argument("--no-progress", action="store_true", help="no live progress line")
+    parser.add_argument("--quiet", action="store_true", help="no progress line, no messages but errors, no table")
+    args = parser.parse_args(argv)
+    if args.trials < 1:
+        parser.error("--trials must be at least 1")
+    if args.quiet:
+        args.no_progress = True
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    return Launcher(parse_args(argv)).run()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

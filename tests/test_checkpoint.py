@@ -1,0 +1,168 @@
+"""Checkpoints of a robot's learning: round trip, refusals, and a resumed run equal to an uninterrupted one."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from cbharl_agents import checkpoint, teams
+from cbharl_agents.agent import RobotAgent
+from cbharl_agents.checkpoint import CheckpointError
+from cbharl_agents.learner import LearnerConfig
+from cbharl_sim.config import SimConfig
+from cbharl_sim.soccer import SoccerBatch
+from cbharl_sim.vocabulary import Outcome
+
+SEED, SESSION = 5, 2
+IDENTITY = dict(algorithm="haql", seed=SEED, session=SESSION, config=LearnerConfig())
+
+
+def played_learner(robot: int = 0, trials: int = 3):
+    """A haql team after a few trials, and robot ``robot``'s learner with a pending decision."""
+    team = teams.make_team("haql", SEED, [SESSION])
+    batch = SoccerBatch(SimConfig(), SEED, [SESSION])
+    teams.play(batch, team, trials)
+    batch.reset()
+    team.act(batch.s.observation(), batch.s.must_decide.copy())  # mid-trial: a pending decision
+    return team.learners[robot]
+
+
+def test_round_trip_restores_tables_draws_and_bookkeeping(tmp_path):
+    learner = played_learner()
+    path = tmp_path / "attacker1.ckpt"
+    checkpoint.save(path, learner, trials=3, extra={"answered": [3, 0]}, **IDENTITY)
+    loaded = checkpoint.load(path, robot=0, shape=learner.tables.q.shape, **IDENTITY)
+    assert loaded.trials == 3 and loaded.extra == {"answered": [3, 0]}
+    assert loaded.meta["git_commit"] and loaded.meta["algorithm"] == "haql"
+    fresh = teams.robot_tables(LearnerConfig(), SEED, [SESSION], 0)
+    other = type(learner)(fresh, 0, learner._encode)
+    loaded.restore(other)
+    assert np.array_equal(other.tables.q, learner.tables.q)
+    assert other.pending_state[0] >= 0 and np.array_equal(other.pending_state, learner.pending_state)
+    assert np.array_equal(other.pending_action, learner.pending_action)
+    assert np.array_equal(other.reward_sum, learner.reward_sum)
+    # The exploration draws continue exactly where they were.
+    states, suggested = np.array([7]), np.array([-1])
+    a = [learner.tables.choose(np.array([0]), states, suggested)[0] for _ in range(600)]
+    b = [other.tables.choose(np.array([0]), states, suggested)[0] for _ in range(600)]
+    assert a == b
+    assert not list(tmp_path.glob("*.tmp")), "the temporary file was left behind"
+
+
+def test_corrupt_or_mismatching_files_are_refused_with_one_line(tmp_path):
+    learner = played_learner()
+    good = tmp_path / "good.ckpt"
+    checkpoint.save(good, learner, trials=3, **IDENTITY)
+    data = good.read_bytes()
+
+    def refused(content: bytes, **changes) -> str:
+        path = tmp_path / "bad.ckpt"
+        path.write_bytes(content)
+        with pytest.raises(CheckpointError) as err:
+            checkpoint.load(path, robot=changes.pop("robot", 0), **(IDENTITY | changes))
+        message = str(err.value)
+        assert "\n" not in message and str(path) in message
+        return message
+
+    flipped = bytearray(data)
+    flipped[len(data) // 2] ^= 0x01
+    assert "sha256" in refused(bytes(flipped))
+    assert "truncated" in refused(data[:-100])
+    assert "not a checkpoint" in refused(b"hello\nworld")
+    assert "not a checkpoint" in refused(b"")
+    header, payload = data.split(b"\n", 1)
+    newer = json.loads(header) | {"version": 99}
+    assert "version 99" in refused(json.dumps(newer).encode() + b"\n" + payload)
+    assert "seed 5, this run has seed 6" in refused(data, seed=6)
+    assert "algorithm 'haql', this run has algorithm 'q'" in refused(data, algorithm="q")
+    assert "session" in refused(data, session=0)
+    assert "robot 0, this run has robot 1" in refused(data, robot=1)
+    assert "alpha" in refused(data, config=dataclasses.replace(LearnerConfig(), alpha=0.5))
+    with pytest.raises(CheckpointError, match="cannot read"):
+        checkpoint.load(tmp_path / "missing.ckpt", robot=0, **IDENTITY)
+
+
+def test_atomic_write_replaces_whole_files(tmp_path):
+    path = tmp_path / "sub" / "file.txt"
+    checkpoint.atomic_write_text(path, "one")
+    checkpoint.atomic_write_text(path, "two")
+    assert path.read_text() == "two" and [p.name for p in path.parent.iterdir()] == ["file.txt"]
+
+
+def play_agents(agents, batch: SoccerBatch, ticks: int | None = None, trials: int | None = None) -> list[int]:
+    """Drive two RobotAgents as the learner nodes do (B = 1), for ``ticks`` ticks or until ``trials`` trials end."""
+    s = batch.s
+    outcomes = []
+    done_ticks = 0
+    while True:
+        if ticks is not None and done_ticks >= ticks:
+            return outcomes
+        obs = s.observation()
+        actions = np.full((1, 2), -1)
+        for robot, agent in enumerate(agents):
+            if s.must_decide[0, robot] and not s.done[0]:
+                actions[0, robot] = agent.decide(obs)
+        result = batch.step(actions)
+        done_ticks += 1
+        if result.ended[0]:
+            for agent in agents:
+                agent.end_trial(s.observation())
+            outcomes.append(int(s.outcome[0]))
+            if trials is not None and len(outcomes) >= trials:
+                return outcomes
+            batch.reset()
+
+
+@pytest.mark.parametrize("algorithm", ["q", "haql"])
+def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
+    """Stop mid-trial, save both robots, restore into fresh agents, go on: the same trials and tables."""
+    trials = 12
+
+    def fresh():
+        return [RobotAgent(algorithm, robot, LearnerConfig(), SEED, SESSION) for robot in (0, 1)]
+
+    reference = fresh()
+    batch = SoccerBatch(SimConfig(), SEED, [SESSION])
+    batch.reset()
+    expected = play_agents(reference, batch, trials=trials)
+
+    agents = fresh()
+    batch = SoccerBatch(SimConfig(), SEED, [SESSION])
+    batch.reset()
+    first = play_agents(agents, batch, ticks=1234)  # stops inside a trial
+    assert 0 < len(first) < trials and any(a.learner.pending_state[0] >= 0 for a in agents)
+    for robot, agent in enumerate(agents):
+        checkpoint.save(tmp_path / f"{robot}.ckpt", agent.learner, algorithm=algorithm, seed=SEED, session=SESSION,
+                        config=LearnerConfig(), trials=agent.trials)  # fmt: skip
+    world = copy.deepcopy(batch)  # the simulator keeps running meanwhile (lockstep: it waits)
+    del agents, batch
+
+    resumed = fresh()
+    for robot, agent in enumerate(resumed):
+        ckpt = checkpoint.load(tmp_path / f"{robot}.ckpt", algorithm=algorithm, seed=SEED, session=SESSION, robot=robot,
+                               config=LearnerConfig())  # fmt: skip
+        ckpt.restore(agent.learner)
+        agent.trials = ckpt.trials
+    rest = play_agents(resumed, world, trials=trials - len(first))
+    assert first + rest == expected
+    assert all(o != Outcome.NONE for o in expected)
+    for robot in (0, 1):
+        assert np.array_equal(resumed[robot].learner.tables.q, reference[robot].learner.tables.q)
+        assert resumed[robot].trials == trials
+
+
+def test_agents_equal_the_in_process_team():
+    """The node's per-robot agents (B = 1) make the in-process team's decisions and updates."""
+    for algorithm in ("q", "haql"):
+        team = teams.make_team(algorithm, SEED, [SESSION])
+        expected = teams.play(SoccerBatch(SimConfig(), SEED, [SESSION]), team, 8)[0].tolist()
+        agents = [RobotAgent(algorithm, robot, LearnerConfig(), SEED, SESSION) for robot in (0, 1)]
+        batch = SoccerBatch(SimConfig(), SEED, [SESSION])
+        batch.reset()
+        assert play_agents(agents, batch, trials=8) == expected
+        for robot in (0, 1):
+            assert np.array_equal(agents[robot].learner.tables.q, team.learners[robot].tables.q)

@@ -1,0 +1,190 @@
+"""The experiment engine: the same numbers as the lockstep play loop, any workers; statistics; files."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from cbharl_agents import experiment as ex
+from cbharl_agents.experiment_cli import main as cli_main
+from cbharl_agents.teams import make_team, play
+from cbharl_cbr.casebase import load_case_base
+from cbharl_cbr.retrieval import Retriever
+from cbharl_sim.config import SimConfig
+from cbharl_sim.soccer import SoccerBatch
+from cbharl_sim.vocabulary import Outcome
+
+TINY = ex.ExperimentConfig(sessions=3, trials=14, evaluation_trials=4, cbr_trials=7, seed=11, window=7)
+
+
+@pytest.fixture(scope="module")
+def retriever():
+    return Retriever(load_case_base())
+
+
+def _arrays(raw: dict) -> dict[str, np.ndarray]:
+    out = {}
+    for a, phases in raw["learning"].items():
+        for phase, rec in phases.items():
+            out.update({f"{a}/{phase}/{k}": v for k, v in rec.items()})
+    for b, rec in raw["baselines"].items():
+        out.update({f"{b}/{k}": v for k, v in rec.items()})
+    return out
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for key in a:
+        assert np.array_equal(a[key], b[key]), key
+
+
+def test_engine_equals_lockstep_play_bit_for_bit(retriever):
+    """Compiled decisions, Python decisions and teams.play give the same trials and the same Q-tables."""
+    sessions = [0, 1, 2]
+    compiled = ex.run_learning(TINY, sessions, retriever=retriever, compiled=True)
+    python = ex.run_learning(TINY, sessions, retriever=retriever, compiled=False)
+    for phase in ("train", "greedy", "trained"):
+        for k in ("outcome", "ticks", "decisions"):
+            assert np.array_equal(getattr(compiled["records"][phase], k), getattr(python["records"][phase], k)), (phase, k)
+    for a, b in zip(compiled["learners"], python["learners"]):
+        assert np.array_equal(a.tables.q, b.tables.q)
+    for k, algorithm in enumerate(TINY.algorithm_list()):
+        batch = SoccerBatch(SimConfig(), TINY.seed, sessions)
+        team = make_team(algorithm, TINY.seed, sessions, retriever=retriever)
+        train = play(batch, team, TINY.trials)
+        team.learning, team.greedy = False, True
+        greedy = play(batch, team, TINY.evaluation_trials)
+        team.greedy = False
+        trained = play(batch, team, TINY.evaluation_trials)
+        rows = slice(k * len(sessions), (k + 1) * len(sessions))
+        for phase, outcomes in (("train", train), ("greedy", greedy), ("trained", trained)):
+            assert np.array_equal(compiled["records"][phase].outcome[rows], outcomes), (algorithm, phase)
+        for robot in range(2):
+            assert np.array_equal(compiled["learners"][robot].tables.q[rows], team.learners[robot].tables.q), algorithm
+    cbr = ex.run_baseline("cbr", TINY, sessions, [3, 3, 3], retriever=retriever)
+    reference = play(SoccerBatch(SimConfig(), TINY.seed, sessions), make_team("cbr", TINY.seed, sessions, retriever=retriever), 3)
+    assert np.array_equal(cbr.outcome, reference)
+
+
+def test_same_seed_same_results_any_workers():
+    one = _arrays(ex.run_sessions(dataclasses.replace(TINY, workers=1), progress=False))
+    _assert_same(one, _arrays(ex.run_sessions(dataclasses.replace(TINY, workers=1), progress=False)))
+    _assert_same(one, _arrays(ex.run_sessions(dataclasses.replace(TINY, workers=2), progress=False)))
+    other = _arrays(ex.run_sessions(dataclasses.replace(TINY, workers=1, seed=12), progress=False))
+    assert not np.array_equal(one["q/train/ticks"], other["q/train/ticks"])
+    # Every field played every trial of every phase, and no more.
+    assert all((v >= 0).all() for k, v in one.items() if k.split("/")[0] in ex.LEARNING)
+    assert (one["cbr/outcome"] >= 0).sum() == TINY.cbr_trials
+
+
+def test_small_preset_writes_every_file(tmp_path, capsys):
+    assert cli_main(["--preset", "small", "--results-dir", str(tmp_path), "--no-progress", "--workers", "2"]) == 0
+    out = tmp_path / "experiment-small"
+    meta = json.loads((out / "experiment.json").read_text())
+    for name in meta["files"]:
+        assert (out / name).stat().st_size > 0, name
+    for name in ex.FIGURES:
+        with Image.open(out / name) as image:
+            assert image.format == "PNG"
+            image.verify()
+    assert meta["config"] == dataclasses.asdict(dataclasses.replace(ex.PRESETS["small"], workers=2))
+    assert meta["seeds"]["run_seed"] == ex.PRESETS["small"].seed
+    assert len(meta["git"]["commit"]) in (40, len("unknown")) and meta["wall_seconds"] > 0
+    assert {"numpy", "scipy", "numba", "matplotlib"} <= set(meta["packages"])
+    with np.load(out / "outcomes.npz") as npz:
+        small = ex.PRESETS["small"]
+        assert npz["cbhaql_train_outcome"].shape == (small.sessions, small.trials)
+        assert npz["q_greedy_outcome"].shape == (small.sessions, small.evaluation_trials)
+        assert (npz["cbr_outcome"] >= 0).sum() == small.cbr_trials
+    table = (out / "table4.md").read_text()
+    assert "Reading A: greedy on Q" in table and "Reading B: as trained" in table and "(35)" in table
+    csv = (out / "table4.csv").read_text().splitlines()
+    assert len(csv) == 1 + 2 * 6 and csv[0].startswith("reading,approach,trials,goal")
+    printed = capsys.readouterr().out
+    assert "Table 4, reading A" in printed and "horizon" in printed and "Wall time" in printed
+    assert printed.count("[HOLDS]") + printed.count("[FAILS]") == len(meta["claims"])
+
+
+def test_windowed_ttest_finds_a_known_difference():
+    rng = np.random.default_rng(3)
+    sessions, trials, window = 25, 500, 50
+    p_better = np.where(np.arange(trials) < 200, 0.45, 0.3)  # better for the first 200 trials, then equal
+    better = rng.random((sessions, trials)) < p_better
+    worse = rng.random((sessions, trials)) < 0.3
+    res = ex.window_ttests(better, worse, window, alpha=0.05, alternative="greater")
+    assert list(res["start"]) == list(range(0, trials, window)) and len(res["p"]) == trials // window
+    assert res["significant"][:4].all()
+    first, last = ex.first_run(res["significant"])
+    assert first == 0 and res["end"][last] >= 200
+    assert res["significant"][4:].sum() <= 2
+
+
+def test_windowed_ttest_false_positive_rate_on_equal_curves():
+    rng = np.random.default_rng(4)
+    sessions, window, repetitions = 25, 50, 600  # each window is an independent test
+    a = rng.random((sessions, window * repetitions)) < 0.3
+    b = rng.random((sessions, window * repetitions)) < 0.3
+    res = ex.window_ttests(a, b, window, alpha=0.05, alternative="greater")
+    assert 0.02 <= res["significant"].mean() <= 0.085
+    both_zero = ex.window_ttests(np.zeros((5, 20), bool), np.zeros((5, 20), bool), 10, 0.05)
+    assert not both_zero["significant"].any()  # no variance: no test, not significant
+
+
+def _synthetic_raw(config: ex.ExperimentConfig, goal_rates: dict[str, float], out_rates: dict[str, float], seed=0) -> dict:
+    rng = np.random.default_rng(seed)
+
+    def outcomes(shape, goal, out):
+        u = rng.random(shape)
+        return np.where(u < goal, Outcome.GOAL, np.where(u < goal + out, Outcome.OUT, Outcome.BLOCK)).astype(np.int8)
+
+    S = config.sessions
+    learning = {
+        a: {
+            "train": {"outcome": outcomes((S, config.trials), goal_rates[a], out_rates[a])},
+            "greedy": {"outcome": outcomes((S, config.evaluation_trials), goal_rates[a], out_rates[a])},
+            "trained": {"outcome": outcomes((S, config.evaluation_trials), goal_rates[a], out_rates[a])},
+        }
+        for a in ex.LEARNING
+    }
+    baselines = {b: {"outcome": outcomes((S, 20), goal_rates.get(b, 0.1), 0.3)} for b in ex.BASELINES}
+    return {"learning": learning, "baselines": baselines}
+
+
+def test_claims_are_computed_from_the_data():
+    config = ex.ExperimentConfig(sessions=10, trials=200, evaluation_trials=100)
+
+    def verdicts(goals, outs):
+        raw = _synthetic_raw(config, goals, outs)
+        table = ex.table4(raw, config)
+        claims = ex.check_claims(raw, config, table, ex.curve_tests(raw, config), ex.difference_tests(raw, config))
+        return {c["claim"].split(" [")[0]: c["holds"] for c in claims if c["reading"] in ("greedy", "train")}
+
+    paper_like = verdicts({"q": 0.02, "haql": 0.16, "cbhaql": 0.4, "cbr": 0.35}, {"q": 0.74, "haql": 0.6, "cbhaql": 0.17})
+    assert paper_like["CB-HAQL > HAQL > Q-learning in goals"]
+    assert paper_like["Q-learning has the most balls out"]
+    assert paper_like["CB-HAQL at least as good as CBR alone in goals"]
+    assert not paper_like["CB-HAQL better than HAQL early and comparable late"]  # better throughout: not comparable late
+    reversed_ = verdicts({"q": 0.4, "haql": 0.16, "cbhaql": 0.02, "cbr": 0.35}, {"q": 0.1, "haql": 0.6, "cbhaql": 0.7})
+    assert not any(reversed_.values())
+
+
+def test_config_checks_and_presets():
+    assert ex.PRESETS["paper"] == ex.ExperimentConfig()
+    paper = ex.ExperimentConfig()
+    assert (paper.sessions, paper.trials, paper.evaluation_trials, paper.cbr_trials) == (25, 1000, 100, 500)
+    assert paper.algorithm_list() == ("q", "haql", "cbhaql") and paper.alpha == 0.05 and paper.window == 50
+    with pytest.raises(ValueError, match="algorithms"):
+        ex.ExperimentConfig(algorithms="q,sarsa")
+    with pytest.raises(ValueError, match="sessions"):
+        ex.ExperimentConfig(sessions=1)
+    assert ex.baseline_trials_per_session(500, 25) == [20] * 25
+    assert ex.baseline_trials_per_session(7, 3) == [3, 2, 2]
+    # Any plan covers each (algorithm, session) once.
+    for workers in (1, 2, 5):
+        jobs = ex.plan_jobs(paper, workers)
+        covered = sorted((a, s) for j in jobs if j.algorithms != ex.BASELINES for a in j.algorithms for s in j.sessions)
+        assert covered == sorted((a, s) for a in ex.LEARNING for s in range(25))

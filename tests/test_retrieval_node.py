@@ -1,0 +1,110 @@
+"""The retrieval service as its own process: answers like the in-process tracker, survives bad requests."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from cbharl_msgs.srv import RetrieveCase
+from rosprobe import Probe
+
+from cbharl_cbr.casebase import load_case_base
+from cbharl_cbr.retrieval import RetrievalConfig, Retriever
+from cbharl_cbr.tracker import TeamCaseTracker
+from cbharl_sim.config import SimConfig
+from cbharl_sim.ros import graph
+from cbharl_sim.ros.convert import field_state_msg, observation_from_msg, time_msg
+from cbharl_sim.soccer import SoccerBatch
+from cbharl_sim.vocabulary import ACTION_NONE
+
+NODE = [sys.executable, "-m", "cbharl_cbr.ros.retrieval_node"]
+
+
+@pytest.fixture
+def probe():
+    p = Probe("retrieval_probe")
+    yield p
+    p.close()
+
+
+def state_at_case(index: int, trial: int = 0, step: int = 0):
+    """A FieldState with the ball, attackers (by role) and opponents where case ``index`` has them."""
+    cases = load_case_base()
+    batch = SoccerBatch(SimConfig(), 0, [0])
+    batch.reset()
+    s = batch.s
+    s.ball[0] = cases.ball[index]
+    s.pos[0, :2] = cases.roles[index]
+    s.pos[0, 2:] = cases.opponents[index]
+    s.trial[0], s.step[0] = trial, step
+    s.decision_step[0] = step
+    return field_state_msg(s, 0, 0.05, time_msg(step * 0.05))
+
+
+def ask(probe: Probe, msg, robot: int) -> RetrieveCase.Response:
+    return probe.call(RetrieveCase, graph.RETRIEVE_CASE, RetrieveCase.Request(state=msg, robot_id=robot), timeout=20)
+
+
+def test_the_service_answers_as_the_in_process_tracker(spawn, probe):
+    node = spawn(*NODE)
+    tracker = TeamCaseTracker(Retriever(load_case_base(), RetrievalConfig()), 1)
+    questions = [(state_at_case(0), 0), (state_at_case(0), 1), (state_at_case(0, step=40), 0),
+                 (state_at_case(0, step=40), 0),  # the same question again: the same answer
+                 (state_at_case(5, step=90), 1), (state_at_case(5, trial=1), 0), (state_at_case(7, trial=1, step=3), 1)]  # fmt: skip
+    answers = [ask(probe, msg, robot) for msg, robot in questions]
+    found_any, last_trial = False, None
+    for (msg, robot), answer in zip(questions[:3] + questions[4:], answers[:3] + answers[4:]):
+        obs = observation_from_msg(msg)
+        if last_trial is not None and obs.trial[0] != last_trial:
+            tracker.end_trial([0])  # as the in-process team does when a trial ends
+        last_trial = obs.trial[0]
+        mask = np.zeros((1, 2), dtype=bool)
+        mask[0, robot] = True
+        before = tracker.active_case(0)
+        action = int(tracker.suggest(obs, mask)[0, robot])
+        case = tracker.active_case(0) or (before if action >= 0 else None)
+        assert answer.has_action == (action >= 0)
+        assert answer.action == (action if action >= 0 else ACTION_NONE)
+        assert answer.found == (case is not None)
+        if case is not None:
+            found_any = True
+            assert answer.case_id == case.case_id and answer.similarity == pytest.approx(case.similarity)
+            assert list(answer.role_of_robot) == list(case.role_of_robot) and answer.cost == pytest.approx(case.cost)
+            assert [list(seq.actions) for seq in answer.sequences] == [list(seq) for seq in case.sequences]
+            assert len(answer.adapted_positions) == 2
+        else:
+            assert answer.reason
+    assert found_any, "no question was answered from a case"
+    assert answers[3] == answers[2]
+    assert node.poll() is None
+
+
+def test_malformed_requests_get_a_reason_and_the_node_keeps_serving(spawn, probe):
+    node = spawn(*NODE)
+    msg = state_at_case(0)
+    msg.robots = msg.robots[:3]
+    answer = ask(probe, msg, 0)
+    assert not answer.found and not answer.has_action and "malformed" in answer.reason and "robots" in answer.reason
+    bad = state_at_case(0)
+    bad.ball.x = float("nan")
+    answer = ask(probe, bad, 1)
+    assert not answer.found and "ball.x" in answer.reason
+    answer = ask(probe, state_at_case(0), 7)
+    assert not answer.found and "robot_id 7" in answer.reason
+    assert ask(probe, state_at_case(0), 0).found  # still serving
+    assert node.poll() is None
+
+
+def test_a_bad_case_file_stops_the_node_with_one_line(tmp_path):
+    bad = tmp_path / "cases.yaml"
+    bad.write_text("cases:\n  - id: 3\n    nonsense: [\n")
+    for case_file in (bad, tmp_path / "missing.yaml"):
+        result = subprocess.run([*NODE, "--ros-args", "-p", f"case_file:={case_file}"], capture_output=True, text=True,
+                                timeout=60)  # fmt: skip
+        assert result.returncode == 2, result.stderr
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("retrieval: cannot load case file") and str(case_file) in lines[0]
+    result = subprocess.run([*NODE, "--ros-args", "-p", "cost_threshold:=-1.0"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "cost_threshold" in result.stderr.strip().splitlines()[-1]
