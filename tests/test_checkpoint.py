@@ -9,6 +9,7 @@ import json
 import numpy as np
 import pytest
 
+from cbharl_sim import files
 from cbharl_agents import checkpoint, teams
 from cbharl_agents.agent import RobotAgent
 from cbharl_agents.checkpoint import CheckpointError
@@ -88,8 +89,8 @@ def test_corrupt_or_mismatching_files_are_refused_with_one_line(tmp_path):
 
 def test_atomic_write_replaces_whole_files(tmp_path):
     path = tmp_path / "sub" / "file.txt"
-    checkpoint.atomic_write_text(path, "one")
-    checkpoint.atomic_write_text(path, "two")
+    files.atomic_write_text(path, "one")
+    files.atomic_write_text(path, "two")
     assert path.read_text() == "two" and [p.name for p in path.parent.iterdir()] == ["file.txt"]
 
 

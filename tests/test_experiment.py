@@ -93,7 +93,7 @@ def test_small_preset_writes_every_file(tmp_path, capsys):
             image.verify()
     assert meta["config"] == dataclasses.asdict(dataclasses.replace(ex.PRESETS["small"], workers=2))
     assert meta["seeds"]["run_seed"] == ex.PRESETS["small"].seed
-    assert len(meta["git"]["commit"]) in (40, len("unknown")) and meta["wall_seconds"] > 0
+    assert meta["git_commit"].split("+")[0] and meta["wall_seconds"] > 0
     assert {"numpy", "scipy", "numba", "matplotlib"} <= set(meta["packages"])
     with np.load(out / "outcomes.npz") as npz:
         small = ex.PRESETS["small"]

@@ -21,11 +21,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import pathlib
-import subprocess
 import sys
-import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -41,6 +38,7 @@ from cbharl_agents.teams import make_team, play  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
 from cbharl_sim.config import SimConfig  # noqa: E402
+from cbharl_sim.files import atomic_write_text, git_commit  # noqa: E402
 from cbharl_sim.soccer import SoccerBatch  # noqa: E402
 from cbharl_sim.vocabulary import Outcome  # noqa: E402
 
@@ -93,23 +91,6 @@ def _objective(args: tuple[np.ndarray, int]) -> float:
     return distance(cbr_row(configured(point), seed, TUNE_TRIALS))
 
 
-def git_commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "HEAD"], cwd=REPO, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def write_json_atomically(path: pathlib.Path, data: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tune-seed", type=int, default=1)
@@ -154,7 +135,7 @@ def main(argv: list[str] | None = None) -> int:
         "seconds": round(time.time() - start, 1),
         "git_commit": git_commit(),
     }
-    write_json_atomically(pathlib.Path(args.out), report)
+    atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")
     print(json.dumps(report, indent=2))
     return 0 if report["within_tolerance_on_check_seed"] else 1
 

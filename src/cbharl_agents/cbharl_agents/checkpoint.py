@@ -20,7 +20,7 @@ refuses a corrupt file, or one made for another algorithm, seed, session, robot,
 learner config or table shape, with a one-line :class:`CheckpointError`; it never
 returns a partly checked checkpoint.
 
-Files are written atomically (:func:`atomic_write_bytes`: a temporary file in the
+Files are written atomically (:func:`cbharl_sim.files.atomic_write`: a temporary file in the
 same folder, flushed and fsync'ed, then ``os.replace``), so a reader or a crash sees
 the old file or the new one, never half of one.
 
@@ -36,13 +36,12 @@ import io
 import json
 import os
 import pathlib
-import subprocess
-import tempfile
 from typing import Any, Mapping
 
 import numpy as np
 
 from cbharl_agents.learner import LearnerConfig, RobotLearner
+from cbharl_sim.files import atomic_write, git_commit
 
 FORMAT = "cbharl-checkpoint"
 VERSION = 1
@@ -51,53 +50,6 @@ _MAX_HEADER = 4096  # bytes: a longer first line is not a checkpoint header
 
 class CheckpointError(ValueError):
     """A checkpoint file that cannot be used; the message (one line) says which and why."""
-
-
-# ---------------------------------------------------------------------- files
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically: temp file in the same folder + fsync + os.replace."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        try:
-            os.unlink(temporary)
-        except FileNotFoundError:
-            pass
-        raise
-    try:  # make the rename itself durable
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
-    except OSError:
-        pass
-
-
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    atomic_write_bytes(path, text.encode("utf-8"))
-
-
-def git_commit(repo: str | os.PathLike | None = None) -> str:
-    """The commit of the source tree (``+dirty`` if it has local changes), or ``"unknown"``."""
-    where = pathlib.Path(repo) if repo is not None else pathlib.Path(__file__).resolve().parent
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "HEAD"], cwd=where, capture_output=True, text=True, timeout=10, check=True
-        ).stdout.strip()
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"], cwd=where, capture_output=True, text=True, timeout=10
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return commit + ("+dirty" if dirty else "")
 
 
 # ---------------------------------------------------------------- checkpoints
@@ -182,7 +134,7 @@ def checkpoint_bytes(
 
 def save(path: str | os.PathLike, learner: RobotLearner, **kwargs) -> None:
     """Write a checkpoint of ``learner`` to ``path`` atomically (keywords of :func:`checkpoint_bytes`)."""
-    atomic_write_bytes(path, checkpoint_bytes(learner, **kwargs))
+    atomic_write(path, checkpoint_bytes(learner, **kwargs))
 
 
 def load(

@@ -110,9 +110,7 @@ import math
 import os
 import pathlib
 import platform
-import subprocess
 import sys
-import tempfile
 import time
 from typing import Callable, Sequence
 
@@ -129,6 +127,7 @@ from cbharl_cbr.retrieval import RetrievalConfig, Retriever
 from cbharl_cbr.tracker import TeamCaseTracker
 from cbharl_sim import seeding
 from cbharl_sim import soccer_kernel as kernel
+from cbharl_sim.files import atomic_write, git_commit
 from cbharl_sim.config import SimConfig
 from cbharl_sim.settings import setting, validate
 from cbharl_sim.soccer import SoccerBatch
@@ -417,7 +416,7 @@ def _refresh_compiled_cache() -> None:
         for function in _COMPILED:
             function._cache.flush()
         path.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(path, stamp.encode())
+        atomic_write(path, stamp.encode())
     except (AttributeError, OSError):  # no cache (numba internals changed, read-only tree): compile afresh
         for function in _COMPILED:
             getattr(function, "_cache", None) and function._cache.flush()
@@ -1155,43 +1154,14 @@ def check_claims(raw: dict, config: ExperimentConfig, table: dict, curves: dict,
 
 
 # ---------------------------------------------------------------------------- output
-def _atomic_write(path: pathlib.Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    try:
-        os.chmod(tmp, 0o644)  # mkstemp's 0600 would make the results private
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _write_text(path: pathlib.Path, text: str) -> None:
-    _atomic_write(path, text.encode())
+    atomic_write(path, text.encode())
 
 
 def _write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray]) -> None:
     buffer = io.BytesIO()
     np.savez_compressed(buffer, **arrays)
-    _atomic_write(path, buffer.getvalue())
-
-
-def git_commit(where: pathlib.Path = pathlib.Path(__file__).resolve().parent) -> dict:
-    """The commit of the source tree and whether it had local changes."""
-
-    def git(*args: str) -> str:
-        return subprocess.run(["git", *args], cwd=where, capture_output=True, text=True, check=True, timeout=10).stdout
-
-    try:
-        dirty = bool(git("status", "--porcelain", "--untracked-files=no").strip())
-        return {"commit": git("rev-parse", "HEAD").strip(), "dirty": dirty}
-    except (OSError, subprocess.SubprocessError):
-        return {"commit": "unknown", "dirty": None}
+    atomic_write(path, buffer.getvalue())
 
 
 def package_versions() -> dict:
@@ -1407,7 +1377,7 @@ def run_experiment(
     arrays["sessions"] = np.arange(config.sessions)
     _write_npz(out_dir / "outcomes.npz", arrays)
     for filename, png in figures(raw, config, table).items():
-        _atomic_write(out_dir / filename, png)
+        atomic_write(out_dir / filename, png)
     _write_text(out_dir / "table4.md", table4_markdown(table, config))
     _write_text(out_dir / "table4.csv", table4_csv(table))
     _write_text(out_dir / "ttests.csv", ttest_csv(curves))
@@ -1439,7 +1409,7 @@ def run_experiment(
         "learner_config": dataclasses.asdict(learner_config),
         "retrieval_config": dataclasses.asdict(retrieval_config),
         "case_file": {"path": str(case_file), "sha256": _sha256(case_file)},
-        "git": git_commit(),
+        "git_commit": git_commit(),
         "wall_seconds": result["wall_seconds"],
         "sessions_seconds": raw["seconds"],
         "jobs": raw["jobs"],

@@ -22,9 +22,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
+import io
 import sys
-import tempfile
 from typing import Any, BinaryIO, Callable, Mapping, Sequence
 
 import numpy as np
@@ -36,6 +35,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 from PIL import Image
 
+from cbharl_sim.files import atomic_write
 from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.soccer import SoccerBatch
@@ -322,28 +322,10 @@ class FieldPainter:
 
 
 def _write_atomically(path: str, write: Callable[[BinaryIO], None]) -> None:
-    """Write ``path`` through a temporary file in its folder, so it is never seen half-written."""
-    folder = os.path.dirname(os.path.abspath(path))
-    try:
-        handle, temporary = tempfile.mkstemp(dir=folder, prefix="." + os.path.basename(path) + ".", suffix=".tmp")
-    except OSError as error:
-        raise OSError(error.errno, error.strerror, path) from None
-    try:
-        with os.fdopen(handle, "wb") as stream:
-            write(stream)
-        os.chmod(temporary, 0o666 & ~_umask())  # mkstemp makes it private; a picture is not
-        os.replace(temporary, path)
-    except BaseException as error:
-        os.unlink(temporary)
-        if isinstance(error, OSError):  # name the file asked for, not the temporary one
-            raise OSError(error.errno, error.strerror, path) from None
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)  # the only way to read it is to set it
-    os.umask(mask)
-    return mask
+    """Render through ``write`` into memory, then write ``path`` atomically (never seen half-written)."""
+    buffer = io.BytesIO()
+    write(buffer)
+    atomic_write(path, buffer.getvalue())
 
 
 def save_png(path: str, state: FieldSnapshot, ball_path: np.ndarray | None = None, dpi: float = 100) -> None:

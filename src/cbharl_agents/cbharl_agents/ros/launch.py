@@ -53,7 +53,7 @@ import time
 import numpy as np
 
 from cbharl_agents.agent import CASE_ALGORITHMS, LearnerNodeSettings
-from cbharl_agents.checkpoint import atomic_write_bytes, atomic_write_text, git_commit
+from cbharl_sim.files import atomic_write, atomic_write_text, git_commit
 from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.teams import ALGORITHMS
 from cbharl_cbr.retrieval import RetrievalConfig
@@ -602,7 +602,7 @@ class Launcher:
         files = {"trials": "trials.csv", "checkpoints": sorted(f"checkpoints/{p.name}" for p in (self.out / "checkpoints").glob("*.ckpt"))}
         if played:
             title = f"{a.algorithm}, seed {a.seed}, session {a.session}, {a.mode}: {played} trials"
-            atomic_write_bytes(self.out / "learning_curve.png", learning_curve_png(self.outcomes, title))
+            atomic_write(self.out / "learning_curve.png", learning_curve_png(self.outcomes, title))
             files["learning_curve"] = "learning_curve.png"
         counts = collections.Counter(outcome_name(o) for o in self.outcomes)
         run = {
