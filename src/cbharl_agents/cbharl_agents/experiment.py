@@ -118,6 +118,7 @@ import numba
 import numpy as np
 
 from cbharl_agents import encoder
+from cbharl_agents.curves import moving_average
 from cbharl_agents import learner as learner_core
 from cbharl_agents.heuristics import CaseHeuristic, NoHeuristic, RuleHeuristic
 from cbharl_agents.learner import LearnerConfig, RobotLearner
@@ -952,16 +953,6 @@ def rate(outcomes: np.ndarray, metric: str) -> np.ndarray:
     played = outcomes >= 0
     hit = np.isin(outcomes, [int(o) for o in METRIC_OUTCOMES[metric]])
     return hit.sum(axis=-1) / np.maximum(played.sum(axis=-1), 1)
-
-
-def moving_average(x: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over the last ``window`` trials along the last axis (fewer at the start)."""
-    x = np.asarray(x, dtype=float)
-    c = np.cumsum(x, axis=-1)
-    out = c.copy()
-    out[..., window:] = c[..., window:] - c[..., :-window]
-    counts = np.minimum(np.arange(1, x.shape[-1] + 1), window)
-    return out / counts
 
 
 def window_rates(hits: np.ndarray, window: int) -> np.ndarray:

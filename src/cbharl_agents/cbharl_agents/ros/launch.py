@@ -53,6 +53,7 @@ import time
 import numpy as np
 
 from cbharl_agents.agent import CASE_ALGORITHMS, LearnerNodeSettings
+from cbharl_agents.curves import moving_average
 from cbharl_sim.files import atomic_write, atomic_write_text, git_commit
 from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.teams import ALGORITHMS
@@ -185,14 +186,6 @@ def trials_csv(rows: list[dict]) -> str:
     for row in rows:
         writer.writerow(row)
     return buffer.getvalue()
-
-
-def moving_average(values: np.ndarray, window: int) -> np.ndarray:
-    """Trailing mean over up to ``window`` values (shorter at the start)."""
-    cumulative = np.concatenate([[0.0], np.cumsum(values, dtype=float)])
-    n = np.arange(1, len(values) + 1)
-    start = np.maximum(n - window, 0)
-    return (cumulative[n] - cumulative[start]) / (n - start)
 
 
 def learning_curve_png(outcomes: list[int], title: str) -> bytes:
