@@ -42,8 +42,27 @@ def _assert_same(a: dict, b: dict) -> None:
         assert np.array_equal(a[key], b[key]), key
 
 
+def _learner_state(learner) -> list[np.ndarray]:
+    """Everything a learner carries from one decision to the next: tables, draws, bookkeeping."""
+    t = learner.tables
+    return [t.q, t._draws, t._cursor, learner.pending_state, learner.pending_action, learner.reward_sum, learner.last_td]
+
+
+def _play_recorded(batch: SoccerBatch, team, trials: int) -> dict[str, np.ndarray]:
+    """teams.play, with each trial's outcome, ticks and decisions as the engine records them."""
+    ticks, decisions = np.zeros((batch.n_fields, trials), np.int64), np.zeros((batch.n_fields, trials), np.int64)
+    played = np.zeros(batch.n_fields, dtype=np.int64)
+
+    def record(fields):
+        ticks[fields, played[fields]] = batch.s.step[fields]
+        decisions[fields, played[fields]] = batch.s.decisions[fields].sum(axis=1)
+        played[fields] += 1
+
+    return {"outcome": play(batch, team, trials, record), "ticks": ticks, "decisions": decisions}
+
+
 def test_engine_equals_lockstep_play_bit_for_bit(retriever):
-    """Compiled decisions, Python decisions and teams.play give the same trials and the same Q-tables."""
+    """Compiled decisions, Python decisions and teams.play give the same trials, Q-tables, draws and bookkeeping."""
     sessions = [0, 1, 2]
     compiled = ex.run_learning(TINY, sessions, retriever=retriever, compiled=True)
     python = ex.run_learning(TINY, sessions, retriever=retriever, compiled=False)
@@ -51,23 +70,31 @@ def test_engine_equals_lockstep_play_bit_for_bit(retriever):
         for k in ("outcome", "ticks", "decisions"):
             assert np.array_equal(getattr(compiled["records"][phase], k), getattr(python["records"][phase], k)), (phase, k)
     for a, b in zip(compiled["learners"], python["learners"]):
-        assert np.array_equal(a.tables.q, b.tables.q)
+        assert all(np.array_equal(x, y) for x, y in zip(_learner_state(a), _learner_state(b)))
+    # The run uses up blocks of exploration draws, so their refills are compared too.
+    decisions = sum(compiled["records"][phase].decisions.sum(axis=1) for phase in ("train", "trained"))
+    assert decisions.min() > 2 * compiled["learners"][0].tables._draws.shape[1]
     for k, algorithm in enumerate(TINY.algorithm_list()):
         batch = SoccerBatch(SimConfig(), TINY.seed, sessions)
         team = make_team(algorithm, TINY.seed, sessions, retriever=retriever)
-        train = play(batch, team, TINY.trials)
+        train = _play_recorded(batch, team, TINY.trials)
         team.learning, team.greedy = False, True
-        greedy = play(batch, team, TINY.evaluation_trials)
+        greedy = _play_recorded(batch, team, TINY.evaluation_trials)
         team.greedy = False
-        trained = play(batch, team, TINY.evaluation_trials)
+        trained = _play_recorded(batch, team, TINY.evaluation_trials)
         rows = slice(k * len(sessions), (k + 1) * len(sessions))
-        for phase, outcomes in (("train", train), ("greedy", greedy), ("trained", trained)):
-            assert np.array_equal(compiled["records"][phase].outcome[rows], outcomes), (algorithm, phase)
+        for phase, reference in (("train", train), ("greedy", greedy), ("trained", trained)):
+            for key, values in reference.items():
+                assert np.array_equal(getattr(compiled["records"][phase], key)[rows], values), (algorithm, phase, key)
         for robot in range(2):
-            assert np.array_equal(compiled["learners"][robot].tables.q[rows], team.learners[robot].tables.q), algorithm
-    cbr = ex.run_baseline("cbr", TINY, sessions, [3, 3, 3], retriever=retriever)
-    reference = play(SoccerBatch(SimConfig(), TINY.seed, sessions), make_team("cbr", TINY.seed, sessions, retriever=retriever), 3)
-    assert np.array_equal(cbr.outcome, reference)
+            ours, theirs = _learner_state(compiled["learners"][robot]), _learner_state(team.learners[robot])
+            assert all(np.array_equal(x[rows], y) for x, y in zip(ours, theirs)), algorithm
+    baselines = {"cbr": make_team("cbr", TINY.seed, sessions, retriever=retriever), "rule": ex.RuleTeam()}
+    for name, team in baselines.items():
+        engine = ex.run_baseline(name, TINY, sessions, [3, 3, 3], retriever=retriever)
+        reference = _play_recorded(SoccerBatch(SimConfig(), TINY.seed, sessions), team, 3)
+        for key, values in reference.items():
+            assert np.array_equal(getattr(engine, key), values), (name, key)
 
 
 def test_same_seed_same_results_any_workers():

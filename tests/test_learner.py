@@ -95,6 +95,36 @@ def test_terminal_update_bootstraps_only_after_timeout():
     assert np.all(learner.pending_state == -1)
 
 
+def test_evaluation_decisions_leave_the_table_and_greedy_ones_the_draws():
+    batch = SoccerBatch(SimConfig(), 0, [0, 1])
+    batch.reset()
+    obs = batch.s.observation()
+    learner = RobotLearner(tables(n=2, n_states=encoder.N_STATES), 0, encoder.encode)
+    fields = np.array([0, 1])
+    learner.decide(obs, fields, np.array([-1, -1]))  # a pending decision, which learning would update
+    learner.add_reward(np.array([50.0, -50.0]))
+    q, cursor, states = learner.tables.q.copy(), learner.tables._cursor.copy(), encoder.encode(obs, 0)
+    greedy = learner.decide(obs, fields, np.array([-1, -1]), learning=False, greedy=True)
+    assert np.array_equal(greedy, np.argmax(q[fields, states], axis=1))
+    assert np.array_equal(learner.tables.q, q) and np.array_equal(learner.tables._cursor, cursor)
+    assert np.array_equal(learner.pending_state, states) and np.array_equal(learner.pending_action, greedy)
+    assert np.all(learner.reward_sum == 0.0)
+    learner.decide(obs, fields, np.array([HAQL_RULE_ACTION, -1]), learning=False)  # as trained: draws, no update
+    assert np.array_equal(learner.tables.q, q) and np.array_equal(learner.tables._cursor, cursor + 1)
+
+
+def test_decisions_draw_the_tables_stream_across_blocks():
+    batch = SoccerBatch(SimConfig(), 0, [0])
+    batch.reset()
+    obs = batch.s.observation()
+    learner = RobotLearner(tables(n_states=encoder.N_STATES), 0, encoder.encode)
+    twin = tables(n_states=encoder.N_STATES)
+    field, state, none = np.array([0]), encoder.encode(obs, 0), np.array([-1])
+    decided = [learner.decide(obs, field, none, learning=False)[0] for _ in range(600)]  # over two blocks of draws
+    assert decided == [twin.choose(field, state, none)[0] for _ in range(600)]
+    assert len(set(decided)) > 1  # explorations among them
+
+
 def test_rule_heuristic_suggests_dribbling_only_with_the_ball():
     batch = SoccerBatch(SimConfig(), 0, [0, 1, 2])
     batch.reset()

@@ -199,6 +199,22 @@ def test_finished_fields_are_masked_until_reset():
     assert not batch.s.done[0] and batch.s.trial[0] == 1 and batch.s.step[0] == 0
 
 
+def test_a_command_starts_the_action_where_the_robot_stands():
+    config = SimConfig()
+    batch = SoccerBatch(config, 0, [0, 1])
+    batch.reset()
+    s = batch.s
+    s.pos[:, :2] += 0.3  # away from where the trial started
+    s.kicked[:], s.action_time[:] = True, 5.0  # left over from a previous action
+    where = s.pos[:, :2].copy()
+    batch.step(np.array([[int(Action.DRIBBLE_TO_GOAL), -1], [ACTION_NONE, int(Action.SUPPORT)]]))
+    commanded = np.array([[True, False], [False, True]])
+    assert s.action.tolist() == [[Action.DRIBBLE_TO_GOAL, ACTION_NONE], [ACTION_NONE, Action.SUPPORT]]
+    assert np.array_equal(s.must_decide, ~commanded) and np.array_equal(s.decisions, commanded.astype(int))
+    assert np.array_equal(s.start[commanded], where[commanded]) and not s.kicked[commanded].any()
+    assert np.allclose(s.action_time[commanded], config.dt)  # restarted, then one tick
+
+
 def test_bad_commands_are_refused_with_the_reason():
     batch = SoccerBatch(SimConfig(), 0, [0])
     batch.reset()

@@ -85,12 +85,16 @@ Engine
     :meth:`LearningTeam.end_trial`, then the reset), or new random draws (the
     generators live in Python). Q-learning and HAQL decisions, every greedy one,
     and CB-HAQL's once the tracker has answered, are made in the compiled loop
-    with the learners' own compiled equations (:mod:`cbharl_agents.learner`,
-    :mod:`cbharl_agents.encoder`) on the learners' own arrays; the rules'
-    kernel steps the whole batch at each tick. A field's trajectory, tables and
-    outcomes are therefore exactly those of :func:`~cbharl_agents.teams.play`
-    on a team from :func:`~cbharl_agents.teams.make_team`, phase after phase
-    (tested, bit for bit), and identical for any ``workers`` and any plan.
+    by the cores' own compiled functions, on the learners' and the batch's own
+    arrays: the encoder, the HAQL rule
+    (:func:`cbharl_agents.heuristics.rule_suggestion`), the learner's decision
+    (:func:`cbharl_agents.learner.decide_one`, as :meth:`RobotLearner.decide`)
+    and the command (:func:`cbharl_sim.soccer_kernel.apply_command`, as
+    :meth:`SoccerBatch.step`); the rules' kernel steps the whole batch at each
+    tick. A field's trajectory, tables and outcomes are therefore exactly those
+    of :func:`~cbharl_agents.teams.play` on a team from
+    :func:`~cbharl_agents.teams.make_team`, phase after phase (tested, bit for
+    bit), and identical for any ``workers`` and any plan.
 
     A field's phases run back to back on its streams: trials 0..999 train,
     1000..1099 greedy, 1100..1199 as trained.
@@ -118,6 +122,7 @@ import numba
 import numpy as np
 
 from cbharl_agents import encoder
+from cbharl_agents import heuristics
 from cbharl_agents.curves import moving_average
 from cbharl_agents import learner as learner_core
 from cbharl_agents.heuristics import CaseHeuristic, NoHeuristic, RuleHeuristic
@@ -225,58 +230,13 @@ PRESETS = {
 # ----------------------------------------------------------------------------- engine
 # Why the compiled loop stops for Python, per field.
 _EV_NONE, _EV_ENDED, _EV_NOISE, _EV_PYTHON, _EV_EXPLORE = 0, 1, 2, 3, 4
-_RULE_ACTION = int(HAQL_RULE_ACTION)
 # How a field's learners decide (see _run).
 _KIND_NONE, _KIND_RULE, _KIND_CASE, _KIND_PYTHON = 0, 1, 2, 3
 KIND_OF_ALGORITHM = {"q": _KIND_NONE, "haql": _KIND_RULE, "cbhaql": _KIND_CASE}
 
 
 @numba.njit(cache=True)
-def _command(sim, i, robot, a):
-    """What :meth:`SoccerBatch.step` does with one accepted command."""
-    pos, action, action_time, kicked, start, must_decide, decisions = sim[2], sim[7], sim[8], sim[9], sim[10], sim[11], sim[20]
-    action[i, robot] = a
-    action_time[i, robot] = 0.0
-    kicked[i, robot] = False
-    start[i, robot, 0] = pos[i, robot, 0]
-    start[i, robot, 1] = pos[i, robot, 1]
-    must_decide[i, robot] = False
-    decisions[i, robot] += 1
-
-
-@numba.njit(cache=True)
-def _decide(sim, lrn, lc, i, robot, suggested, learning, greedy, ints, floats, flags):
-    """:meth:`RobotLearner.decide` for one robot on one field, given the heuristic's suggestion (-1: none)."""
-    ball, pos, holder, attack_direction = sim[0], sim[2], sim[5], sim[16]
-    q, draws, draw_cursor, pending_state, pending_action, reward_sum, last_td = lrn
-    alpha, gamma, exploration, eta, xi = lc
-    j = i + 1
-    tables, states, actions, next_states = ints[0:1], ints[1:2], ints[2:3], ints[3:4]
-    encoder._encode(ball[i:j], pos[i:j], holder[i:j], attack_direction[i:j], robot, next_states)
-    state = next_states[0]
-    tables[0] = i
-    if learning and pending_state[i] >= 0:
-        states[0] = pending_state[i]
-        actions[0] = pending_action[i]
-        floats[0] = reward_sum[i]
-        flags[0] = True
-        learner_core._update(q, tables, states, actions, floats[0:1], next_states, flags, alpha, gamma, floats[1:2])
-        last_td[i] = floats[1]
-    if greedy:
-        a = np.argmax(q[i, state])
-    else:
-        states[0] = state
-        actions[0] = suggested
-        learner_core._choose(q, tables, states, actions, draws, draw_cursor, exploration, eta, xi, next_states)
-        a = next_states[0]
-    pending_state[i] = state
-    pending_action[i] = a
-    reward_sum[i] = 0.0
-    return a
-
-
-@numba.njit(cache=True)
-def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, fresh, use_learners,
+def _run(p, sim, l0, l1, lp, fields, kind, learning, greedy, suggestion, ready, fresh, use_learners,
          noise_block, draw_block, reward_acc, event):  # fmt: skip
     """Advance each of ``fields`` until it needs Python; ``event[i]`` says why (the bits ``1 << event`` returned).
 
@@ -287,8 +247,12 @@ def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, 
     ``_EV_PYTHON``); greedy fields need no suggestion. :data:`_KIND_PYTHON`
     fields stop for the team to decide and command them, after which
     ``fresh[i]`` makes them tick before looking at decisions again (and is
-    cleared). Rewards go
-    to the learners' sums (``use_learners``) or to ``reward_acc``.
+    cleared). Rewards go to the learners' sums (``use_learners``) or to
+    ``reward_acc``. Everything a decision does is the cores' own compiled code:
+    the encoder, :func:`~cbharl_agents.heuristics.rule_suggestion`,
+    :func:`~cbharl_agents.learner.decide_one` (``l0``, ``l1``: the learners'
+    :class:`~cbharl_agents.learner.LearnerArrays`, ``lp`` their parameters) and
+    :func:`~cbharl_sim.soccer_kernel.apply_command`.
 
     The rules' kernel steps the whole batch at each tick (one call for all
     fields is half the cost of one call per field); a field that has stopped
@@ -307,7 +271,7 @@ def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, 
         listed[i] = True
         if done[i]:
             raise ValueError("a finished field cannot be advanced: reset it first")
-        if cursor[i] >= noise_block or (use_learners and (l0[2][i] >= draw_block or l1[2][i] >= draw_block)):
+        if cursor[i] >= noise_block or (use_learners and (l0.draw_cursor[i] >= draw_block or l1.draw_cursor[i] >= draw_block)):
             raise IndexError("a field's random draws are used up: refill before advancing it")
         active[i] = True
         look[i] = not fresh[i]
@@ -317,9 +281,7 @@ def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, 
         if not listed[i]:
             done[i] = True  # held out of the kernel's ticks
     reward = np.zeros(n)
-    ints = np.zeros(4, dtype=np.int64)
-    floats = np.zeros(2)
-    flags = np.ones(1, dtype=np.bool_)
+    state = np.zeros(1, dtype=np.int64)  # the encoder's output for one field
     n_active = len(fields)
     while n_active > 0:
         for k in range(len(fields)):
@@ -335,22 +297,24 @@ def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, 
                     n_active -= 1
                     continue
                 s0, s1 = -1, -1
-                if how == _KIND_RULE:
-                    s0 = _RULE_ACTION if holder[i] == 0 else -1
-                    s1 = _RULE_ACTION if holder[i] == 1 else -1
+                if how == _KIND_RULE and not greedy[i]:
+                    s0, s1 = heuristics.rule_suggestion(holder[i], 0), heuristics.rule_suggestion(holder[i], 1)
                 elif how == _KIND_CASE and not greedy[i]:
                     s0, s1 = suggestion[i, 0], suggestion[i, 1]
                     ready[i] = False
+                j = i + 1
                 a0, a1 = -1, -1
                 if must_decide[i, 0]:
-                    a0 = _decide(sim, l0, lc, i, 0, s0, learning[i], greedy[i], ints, floats, flags)
+                    encoder._encode(ball[i:j], pos[i:j], holder[i:j], attack_direction[i:j], 0, state)
+                    a0 = learner_core.decide_one(l0, lp, i, state[0], s0, learning[i], greedy[i])
                 if must_decide[i, 1]:
-                    a1 = _decide(sim, l1, lc, i, 1, s1, learning[i], greedy[i], ints, floats, flags)
+                    encoder._encode(ball[i:j], pos[i:j], holder[i:j], attack_direction[i:j], 1, state)
+                    a1 = learner_core.decide_one(l1, lp, i, state[0], s1, learning[i], greedy[i])
                 if a0 >= 0:
-                    _command(sim, i, 0, a0)
+                    kernel.apply_command(pos, action, action_time, kicked, start, must_decide, decisions, i, 0, a0)
                 if a1 >= 0:
-                    _command(sim, i, 1, a1)
-                if l0[2][i] == draw_block or l1[2][i] == draw_block:
+                    kernel.apply_command(pos, action, action_time, kicked, start, must_decide, decisions, i, 1, a1)
+                if l0.draw_cursor[i] == draw_block or l1.draw_cursor[i] == draw_block:
                     event[i] = _EV_EXPLORE
                     active[i] = False
                     done[i] = True
@@ -368,9 +332,9 @@ def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, 
             if not active[i]:
                 continue
             r = reward[i]
-            if use_learners:
-                l0[5][i] += r
-                l1[5][i] += r
+            if use_learners:  # RobotLearner.add_reward
+                l0.reward_sum[i] += r
+                l1.reward_sum[i] += r
             else:
                 reward_acc[i] += r
             if done[i]:
@@ -393,33 +357,40 @@ def _run(p, sim, l0, l1, lc, fields, kind, learning, greedy, suggestion, ready, 
     return events
 
 
-_COMPILED = (_command, _decide, _run)
-#: Modules whose code or compile-time constants the compiled loop above contains.
-_COMPILED_DEPENDENCIES = (kernel, learner_core, encoder, sys.modules[SimConfig.__module__], sys.modules[Outcome.__module__])
+#: Modules whose compiled functions the loop above calls: their machine code is in its cache.
+_CALLED_MODULES = (kernel, learner_core, encoder, heuristics)
+#: Modules whose values those functions compile in as constants (field geometry, action and outcome codes).
+_CONSTANT_MODULES = (sys.modules[SimConfig.__module__], sys.modules[Outcome.__module__])
 
 
 def _refresh_compiled_cache() -> None:
-    """Drop numba's cache of the loop above if a module it compiles in has changed.
+    """Drop numba's caches of the loop above and of what it calls if a module they compile in has changed.
 
     numba keys a cached function by its own file only: after an edit of the
     rules kernel or the learner, the loop would still run the old copy of them
-    that it was compiled with. A fingerprint of their sources, kept beside the
-    cache, tells.
+    that it was compiled with; after an edit of the field's geometry or the
+    action codes, the kernel and the encoder would too, and recompiling the loop
+    alone would link their stale copies. A fingerprint of all these sources,
+    kept beside the loop's cache, tells.
     """
     digest = hashlib.sha256()
-    for module in _COMPILED_DEPENDENCIES:
+    for module in (*_CALLED_MODULES, *_CONSTANT_MODULES):
         digest.update(pathlib.Path(module.__file__).resolve().read_bytes())
     stamp = digest.hexdigest()
+    functions = [_run] + [
+        f for module in _CALLED_MODULES for f in vars(module).values()
+        if isinstance(f, numba.core.registry.CPUDispatcher) and f.py_func.__module__ == module.__name__
+    ]  # fmt: skip
     try:
         path = pathlib.Path(_run._cache.cache_path) / "experiment-dependencies.sha256"
         if path.is_file() and path.read_text().strip() == stamp:
             return
-        for function in _COMPILED:
+        for function in functions:
             function._cache.flush()
         path.parent.mkdir(parents=True, exist_ok=True)
         atomic_write(path, stamp.encode())
     except (AttributeError, OSError):  # no cache (numba internals changed, read-only tree): compile afresh
-        for function in _COMPILED:
+        for function in functions:
             getattr(function, "_cache", None) and function._cache.flush()
 
 
@@ -511,14 +482,10 @@ def _sim_arrays(batch: SoccerBatch) -> tuple:
     )  # fmt: skip
 
 
-def _learner_arrays(lrn: RobotLearner) -> tuple:
-    t = lrn.tables
-    return (t.q, t._draws, t._cursor, lrn.pending_state, lrn.pending_action, lrn.reward_sum, lrn.last_td)
-
-
-def _dummy_learner() -> tuple:
-    return (np.zeros((1, 1, 1)), np.zeros((1, 1, 2)), np.zeros(1, np.int64), np.zeros(1, np.int64),
-            np.zeros(1, np.int64), np.zeros(1), np.zeros(1))  # fmt: skip
+def _no_learner() -> learner_core.LearnerArrays:
+    """Stand-in arrays of the learners' types, for jobs without learners (the loop never touches them)."""
+    return learner_core.LearnerArrays(np.zeros((1, 1, 1)), np.zeros((1, 1, 2)), np.zeros(1, np.int64),
+                                      np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1), np.zeros(1))  # fmt: skip
 
 
 def play_phases(
@@ -548,16 +515,17 @@ def play_phases(
     noise_block = batch._uniform.shape[1]
     use_learners = learners is not None
     if use_learners:
-        l0, l1 = (_learner_arrays(lrn) for lrn in learners)
-        c = learners[0].tables.config
-        lc = (float(c.alpha), float(c.gamma), float(c.exploration), float(c.eta), float(c.xi))
+        if any(lrn._encode is not encoder.encode for lrn in learners):
+            raise ValueError("the compiled loop encodes states with cbharl_agents.encoder: learners must use it")
+        l0, l1 = (lrn.arrays() for lrn in learners)
+        lp = learner_core.params(learners[0].tables.config)
         draw_block = learners[0].tables._draws.shape[1]
         kind = np.full(n, _KIND_PYTHON) if kind is None else np.asarray(kind, dtype=np.int64)
         if (kind == _KIND_CASE).any() and tracker is None:
             raise ValueError("fields of the case kind need the case tracker")
     else:
-        l0 = l1 = _dummy_learner()
-        lc = (0.0, 0.0, 0.0, 0.0, 0.0)
+        l0 = l1 = _no_learner()
+        lp = learner_core.params(LearnerConfig())
         draw_block = -1
         kind = np.full(n, _KIND_PYTHON)
     records = {
@@ -591,17 +559,15 @@ def play_phases(
     batch.reset(enter(np.arange(n)))
     running = np.flatnonzero(~finished)
     while len(running):
-        events = _run(batch._params, sim, l0, l1, lc, running, kind, learning, greedy, suggestion, ready, fresh,
+        events = _run(batch._params, sim, l0, l1, lp, running, kind, learning, greedy, suggestion, ready, fresh,
                       use_learners, noise_block, draw_block, reward_acc, event)  # fmt: skip
         if events & (1 << _EV_ENDED | 1 << _EV_NOISE | 1 << _EV_EXPLORE):
             # New draws wherever a block is used up, whatever else happened at that tick (as SoccerBatch.step
-            # and QTables.choose do): a trial can end at the tick that uses up the block.
-            for i in np.flatnonzero(batch._cursor == noise_block):
-                batch._refill(int(i))
+            # and RobotLearner.decide do): a trial can end at the tick that uses up the block.
+            batch.refill_used_up()
             if use_learners:
                 for lrn in learners:
-                    for i in np.flatnonzero(lrn.tables._cursor == draw_block):
-                        lrn.tables._refill(int(i))
+                    lrn.tables.refill_used_up(running)
         if not use_learners and reward_acc.any():
             for p_index, ph in enumerate(phases):
                 mine = np.where(phase == p_index, reward_acc, 0.0)

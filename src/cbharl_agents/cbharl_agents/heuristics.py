@@ -11,14 +11,27 @@ suggests there (``pi_H(s)`` of equation 5), or -1 for none (H = 0):
   (Table 3), from a :class:`cbharl_cbr.tracker.TeamCaseTracker` shared by both
   robots of a field.
 
-Pure Python + numpy.
+Pure Python + numpy + numba.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from cbharl_sim.vocabulary import HAQL_RULE_ACTION
+
+_RULE_ACTION = int(HAQL_RULE_ACTION)
+
+
+# Not cached: numba would keep the action code it compiled in after a change of the vocabulary.
+@numba.njit
+def rule_suggestion(holder, robot):
+    """HAQL's rule for attacker ``robot`` when ``holder`` holds the ball (-1: nobody): its action, or -1 (none).
+
+    :class:`RuleHeuristic` and the experiment engine's compiled loop both ask it.
+    """
+    return _RULE_ACTION if holder == robot else -1
 
 
 class NoHeuristic:
@@ -32,7 +45,7 @@ class RuleHeuristic:
     """HAQL: dribble to the goal whenever holding the ball."""
 
     def suggest(self, obs, robot: int, fields: np.ndarray) -> np.ndarray:
-        return np.where(obs.holder[fields] == robot, int(HAQL_RULE_ACTION), -1).astype(np.int64)
+        return np.array([rule_suggestion(int(h), int(robot)) for h in obs.holder[fields]], dtype=np.int64)
 
 
 class CaseHeuristic:

@@ -22,11 +22,16 @@ generator (streams ``Q_INIT`` and ``EXPLORATION`` of :mod:`cbharl_sim.seeding`),
 two draws per decision whatever is chosen, so a run is reproducible from its
 seed whatever the batch.
 
-Pure Python + numpy.
+A decision's bookkeeping is one compiled function, :func:`decide_one`:
+:meth:`RobotLearner.decide` calls it for each deciding field, and so does the
+experiment engine's compiled loop (:mod:`cbharl_agents.experiment`).
+
+Pure Python + numpy + numba.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 from typing import Sequence
 
@@ -50,8 +55,20 @@ class LearnerConfig:
     q_init_high: float = setting(1.0, "Q values start uniformly in [0, q_init_high]", low=0.0, high=100.0)
 
 
-# The equations as compiled loops: called once per tick with few rows, where numpy's
-# per-call overhead would dominate.
+#: The config as numba reads it (a namedtuple of floats, one per LearnerConfig field).
+Params = collections.namedtuple("Params", [f.name for f in dataclasses.fields(LearnerConfig)])
+
+
+def params(config: LearnerConfig) -> Params:
+    return Params(*(float(getattr(config, name)) for name in Params._fields))
+
+
+#: What a decision reads and writes of a :class:`RobotLearner` (its own arrays, not copies), for numba.
+LearnerArrays = collections.namedtuple("LearnerArrays", "q draws draw_cursor pending_state pending_action reward_sum last_td")
+
+
+# The equations, compiled (called for a few rows per tick, where numpy's per-call overhead would
+# dominate), one table at a time: the batched loops, the decisions and the engine's loop call them.
 @numba.njit(cache=True)
 def _heuristic(q, tables, states, suggested, eta, h):
     for k in range(len(tables)):
@@ -62,34 +79,77 @@ def _heuristic(q, tables, states, suggested, eta, h):
 
 
 @numba.njit(cache=True)
-def _choose(q, tables, states, suggested, draws, cursor, exploration, eta, xi, out):
+def _choose_one(q, t, state, suggested, draws, cursor, exploration, eta, xi):
+    """Equation 4 on table ``t`` (equation 2 if ``suggested`` is -1); uses the table's next two draws."""
     n_actions = q.shape[2]
+    u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
+    cursor[t] += 1
+    if u_explore < exploration:
+        return min(int(u_action * n_actions), n_actions - 1)
+    row = q[t, state]
+    best, best_value = 0, -np.inf
+    h_margin = row.max() + eta  # Q(s,a) + H(s,a) of the suggested action when xi = 1
+    for a in range(n_actions):
+        value = row[a]
+        if a == suggested:
+            value += xi * (h_margin - row[a])
+        if value > best_value:
+            best, best_value = a, value
+    return best
+
+
+@numba.njit(cache=True)
+def _choose(q, tables, states, suggested, draws, cursor, exploration, eta, xi, out):
     for k in range(len(tables)):
-        t = tables[k]
-        u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
-        cursor[t] += 1
-        if u_explore < exploration:
-            out[k] = min(int(u_action * n_actions), n_actions - 1)
-            continue
-        row = q[t, states[k]]
-        best, best_value = 0, -np.inf
-        h_margin = row.max() + eta  # Q(s,a) + H(s,a) of the suggested action when xi = 1
-        for a in range(n_actions):
-            value = row[a]
-            if a == suggested[k]:
-                value += xi * (h_margin - row[a])
-            if value > best_value:
-                best, best_value = a, value
-        out[k] = best
+        out[k] = _choose_one(q, tables[k], states[k], suggested[k], draws, cursor, exploration, eta, xi)
+
+
+@numba.njit(cache=True)
+def _update_one(q, t, s, a, reward, next_state, bootstrap, alpha, gamma):
+    """Equation 1 on table ``t``; returns the TD error."""
+    future = q[t, next_state].max() if bootstrap else 0.0
+    td = reward + gamma * future - q[t, s, a]
+    q[t, s, a] += alpha * td
+    return td
 
 
 @numba.njit(cache=True)
 def _update(q, tables, states, actions, rewards, next_states, bootstrap, alpha, gamma, td):
     for k in range(len(tables)):
-        t, s, a = tables[k], states[k], actions[k]
-        future = q[t, next_states[k]].max() if bootstrap[k] else 0.0
-        td[k] = rewards[k] + gamma * future - q[t, s, a]
-        q[t, s, a] += alpha * td[k]
+        td[k] = _update_one(q, tables[k], states[k], actions[k], rewards[k], next_states[k], bootstrap[k], alpha, gamma)
+
+
+@numba.njit(cache=True)
+def decide_one(learner, p, t, state, suggested, learning, greedy):
+    """One decision of a :class:`RobotLearner` on table ``t`` (field ``t``), in ``state``; the action.
+
+    The semi-MDP bookkeeping (see :class:`RobotLearner`): with ``learning``,
+    the update of the previous decision on the reward summed since; then the
+    choice (equation 4 with the heuristic's ``suggested`` action or -1;
+    ``greedy``: the best Q value, no draws); the decision becomes the pending
+    one. ``learner`` is :class:`LearnerArrays`, ``p`` :class:`Params`. A table
+    whose draws this uses up needs :meth:`QTables.refill_used_up` before its
+    next decision.
+    """
+    if learning and learner.pending_state[t] >= 0:
+        learner.last_td[t] = _update_one(
+            learner.q, t, learner.pending_state[t], learner.pending_action[t], learner.reward_sum[t], state, True,
+            p.alpha, p.gamma,
+        )  # fmt: skip
+    if greedy:
+        action = np.argmax(learner.q[t, state])
+    else:
+        action = _choose_one(learner.q, t, state, suggested, learner.draws, learner.draw_cursor, p.exploration, p.eta, p.xi)
+    learner.pending_state[t] = state
+    learner.pending_action[t] = action
+    learner.reward_sum[t] = 0.0
+    return action
+
+
+@numba.njit(cache=True)
+def _decide(learner, p, tables, states, suggested, learning, greedy, actions):
+    for k in range(len(tables)):
+        actions[k] = decide_one(learner, p, tables[k], states[k], suggested[k], learning, greedy)
 
 
 class QTables:
@@ -119,6 +179,11 @@ class QTables:
         self._draws[t] = self._explore[t].random((_BLOCK, 2))
         self._cursor[t] = 0
 
+    def refill_used_up(self, tables: np.ndarray) -> None:
+        """New draws for each of ``tables`` whose block of draws is used up (after its decisions)."""
+        for t in np.unique(tables[self._cursor[tables] == _BLOCK]):
+            self._refill(int(t))
+
     def heuristic(self, tables: np.ndarray, states: np.ndarray, suggested: np.ndarray) -> np.ndarray:
         """H of equation 5, ``(n, n_actions)``: zero but for each suggested action (-1: none)."""
         h = np.zeros((len(tables), self.n_actions))
@@ -133,13 +198,8 @@ class QTables:
         actions = np.empty(len(tables), dtype=np.int64)
         _choose(self.q, tables, np.asarray(states, np.int64), np.asarray(suggested, np.int64), self._draws, self._cursor,
                 c.exploration, c.eta, c.xi, actions)  # fmt: skip
-        for t in np.unique(tables[self._cursor[tables] == _BLOCK]):
-            self._refill(int(t))
+        self.refill_used_up(tables)
         return actions
-
-    def greedy(self, tables: np.ndarray, states: np.ndarray) -> np.ndarray:
-        """The action of highest Q (no heuristic, no exploration): evaluating a learned table."""
-        return np.argmax(self.q[tables, states], axis=1)
 
     def update(
         self,
@@ -190,6 +250,11 @@ class RobotLearner:
         self.reward_sum = np.zeros(n)
         self.last_td = np.zeros(n)
 
+    def arrays(self) -> LearnerArrays:
+        """The arrays a compiled decision (:func:`decide_one`) reads and writes: this learner's own."""
+        t = self.tables
+        return LearnerArrays(t.q, t._draws, t._cursor, self.pending_state, self.pending_action, self.reward_sum, self.last_td)
+
     def add_reward(self, rewards: np.ndarray) -> None:
         """Add each field's team reward of a tick (or of a trial's end)."""
         self.reward_sum += rewards
@@ -210,12 +275,10 @@ class RobotLearner:
         """
         fields = np.asarray(fields, dtype=np.int64)
         states = self._encode(obs, self.robot)[fields]
-        if learning:
-            self._update_pending(fields, states, np.ones(len(fields), dtype=bool))
-        actions = self.tables.greedy(fields, states) if greedy else self.tables.choose(fields, states, suggested)
-        self.pending_state[fields] = states
-        self.pending_action[fields] = actions
-        self.reward_sum[fields] = 0.0
+        actions = np.empty(len(fields), dtype=np.int64)
+        _decide(self.arrays(), params(self.tables.config), fields, states, np.asarray(suggested, np.int64), bool(learning),
+                bool(greedy), actions)  # fmt: skip
+        self.tables.refill_used_up(fields)
         return actions
 
     def end_trial(self, obs, fields: np.ndarray, bootstrap: np.ndarray, learning: bool = True) -> None:

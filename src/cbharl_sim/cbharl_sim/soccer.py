@@ -269,6 +269,11 @@ class SoccerBatch:
         self._normal[i] = gen.standard_normal((_BLOCK_TICKS, kernel.N_NORMAL))
         self._cursor[i] = 0
 
+    def refill_used_up(self) -> None:
+        """New draws for every field whose block of draws the last tick used up."""
+        for i in np.flatnonzero(self._cursor == _BLOCK_TICKS):
+            self._refill(int(i))
+
     def reseed(self, field: int, run_seed: int) -> None:
         """Restart field ``field``'s random streams from ``run_seed`` (its session kept)."""
         self._seed_field(field, int(run_seed))
@@ -388,8 +393,7 @@ class SoccerBatch:
             s.kicked, s.start, s.must_decide, s.decision_step, s.step, s.outcome, s.done, s.attack_direction,
             self._uniform, self._normal, self._cursor, reward,
         )  # fmt: skip
-        for i in np.flatnonzero(self._cursor == _BLOCK_TICKS):
-            self._refill(int(i))
+        self.refill_used_up()
         return StepResult(reward=reward, ended=s.done & ~was_done, decide=s.must_decide.copy())
 
     def _command(self, actions: np.ndarray) -> None:
@@ -404,9 +408,5 @@ class SoccerBatch:
             field, robot = np.argwhere(bad)[0]
             why = "is not a known action" if actions[field, robot] >= N_ACTIONS else "was given to a robot that is not deciding"
             raise ValueError(f"field {field}, attacker {robot}: action {actions[field, robot]} {why}")
-        s.action[given] = actions[given]
-        s.action_time[given] = 0.0
-        s.kicked[given] = False
-        s.start[given] = s.pos[:, :2][given]
-        s.must_decide[given] = False
-        s.decisions[given] += 1
+        kernel.apply_commands(given, actions.astype(np.int64), s.pos, s.action, s.action_time, s.kicked, s.start,
+                              s.must_decide, s.decisions)  # fmt: skip

@@ -411,3 +411,29 @@ def advance(
             for r in range(2):
                 must_decide[i, r] = False
                 action[i, r] = NONE
+
+
+@numba.njit(cache=True)
+def apply_command(pos, action, action_time, kicked, start, must_decide, decisions, i, robot, a):
+    """Attacker ``robot`` of field ``i`` starts action ``a``: what an accepted command does.
+
+    :meth:`cbharl_sim.soccer.SoccerBatch.step` checks the commands and applies
+    them with this before the tick (:func:`apply_commands`); the experiment
+    engine's compiled loop calls it for the decisions it makes.
+    """
+    action[i, robot] = a
+    action_time[i, robot] = 0.0
+    kicked[i, robot] = False
+    start[i, robot, 0] = pos[i, robot, 0]  # dribble distances count from here
+    start[i, robot, 1] = pos[i, robot, 1]
+    must_decide[i, robot] = False
+    decisions[i, robot] += 1
+
+
+@numba.njit(cache=True)
+def apply_commands(given, actions, pos, action, action_time, kicked, start, must_decide, decisions):
+    """:func:`apply_command` for each (field, attacker) ``given`` a command in ``actions`` (one call per tick)."""
+    for i in range(given.shape[0]):
+        for robot in range(given.shape[1]):
+            if given[i, robot]:
+                apply_command(pos, action, action_time, kicked, start, must_decide, decisions, i, robot, actions[i, robot])
