@@ -7,19 +7,22 @@ the simulator's noise and opponent parameters (:data:`TUNED`, nothing else: not
 the cases, not the learners) for the point where CBR-alone over 500 trials on
 the tuning seed is within 5 points of each number with at most 2% timeouts,
 then measures the row on a different seed and writes both to
-``results/calibration/calibration.json`` (atomically, with the git commit).
+``results/calibration/calibration.json`` (atomically, with the git commit and
+the case file's hash). The record of the calibration that set the defaults is
+``docs/calibration.json``; a test holds the defaults and the case file to it.
 
 Search: a scrambled Sobol sample of the box, then Nelder-Mead from the best
 point; the objective is the largest distance in points to the paper's row (plus
 the timeouts above 2%), on fixed seeds, so it is deterministic.
 
-Usage: python tools/calibrate.py [--tune-seed 1] [--check-seed 2] [--samples 48] [--polish 60]
+Usage: python tools/calibrate.py [--tune-seed 1] [--check-seed 2] [--samples 128] [--polish 200] [--out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import pathlib
 import sys
@@ -35,7 +38,7 @@ for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
     sys.path.insert(0, str(REPO / "src" / package))
 
 from cbharl_agents.teams import make_team, play  # noqa: E402
-from cbharl_cbr.casebase import load_case_base  # noqa: E402
+from cbharl_cbr.casebase import default_case_file, load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
 from cbharl_sim.config import SimConfig  # noqa: E402
 from cbharl_sim.files import atomic_write_text, git_commit  # noqa: E402
@@ -65,6 +68,7 @@ TUNED = {
     "clear_speed": (0.8, 2.5),
     "clear_side_angle": (0.3, 1.5),
     "clear_angle_noise": (0.05, 0.8),
+    "opponent_reaction_time": (0.0, 0.8),
 }
 
 
@@ -95,8 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--tune-seed", type=int, default=1)
     parser.add_argument("--check-seed", type=int, default=2)
-    parser.add_argument("--samples", type=int, default=64, help="Sobol points (a power of 2 is best)")
-    parser.add_argument("--polish", type=int, default=80, help="Nelder-Mead evaluations after the sample")
+    parser.add_argument("--samples", type=int, default=128, help="Sobol points (a power of 2 is best)")
+    parser.add_argument("--polish", type=int, default=200, help="Nelder-Mead evaluations after the sample")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(REPO / "results" / "calibration" / "calibration.json"))
     args = parser.parse_args(argv)
@@ -116,13 +120,14 @@ def main(argv: list[str] | None = None) -> int:
     result = minimize(
         clipped, best, method="Nelder-Mead", options={"maxfev": args.polish, "initial_simplex": best + _simplex(best, lo, hi)}
     )
-    tuned = np.clip(result.x if result.fun <= min(scores) else best, lo, hi)
+    # Rounded as the defaults in cbharl_sim.config are written, and measured as rounded.
+    tuned = np.array([round(float(v), 4) for v in np.clip(result.x if result.fun <= min(scores) else best, lo, hi)])
     config = configured(tuned)
     tune_row = cbr_row(config, args.tune_seed, TUNE_TRIALS)
     check_row = cbr_row(config, args.check_seed)
     report = {
         "paper_cbr_row": PAPER_CBR,
-        "tuned_parameters": {name: round(float(v), 4) for name, v in zip(TUNED, tuned)},
+        "tuned_parameters": {name: float(v) for name, v in zip(TUNED, tuned)},
         "tune_seed": args.tune_seed,
         "tune_row": tune_row,
         "check_seed": args.check_seed,
@@ -133,6 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         "check_trials": TRIALS,
         "evaluations": len(points) + int(result.nfev),
         "seconds": round(time.time() - start, 1),
+        "case_file_sha256": hashlib.sha256(default_case_file().read_bytes()).hexdigest(),
         "git_commit": git_commit(),
     }
     atomic_write_text(args.out, json.dumps(report, indent=2) + "\n")

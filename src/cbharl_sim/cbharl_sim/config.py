@@ -61,13 +61,13 @@ class SimConfig:
         low=0.5, high=10.0,
     )
     dribble_loss_rate: float = setting(
-        0.15, "Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt)", low=0.0, high=5.0
+        0.0089, "Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt) (calibrated)", low=0.0, high=5.0
     )
     # Taking the ball.
     grab_reach: float = setting(0.05, "Gap between robot and ball at which a grab is tried [m]", low=0.0, high=0.2)
-    grab_success: float = setting(0.85, "Probability that a grab takes the ball", low=0.0, high=1.0)
+    grab_success: float = setting(0.8742, "Probability that a grab takes the ball (calibrated)", low=0.0, high=1.0)
     receive_probability: float = setting(
-        0.7, "Probability that an attacker traps a rolling ball that reaches it", low=0.0, high=1.0
+        0.6323, "Probability that an attacker traps a rolling ball that reaches it (calibrated)", low=0.0, high=1.0
     )
     receive_max_speed: float = setting(1.6, "Fastest ball an attacker can trap [m/s]", low=0.0, high=5.0)
     loose_ball_speed: float = setting(
@@ -77,10 +77,10 @@ class SimConfig:
     kick_speed: float = setting(2.2, "Mean initial speed of KICK_TO_GOAL [m/s]", low=0.5, high=5.0)
     pass_speed: float = setting(1.3, "Mean initial speed of PASS [m/s]", low=0.3, high=4.0)
     kick_speed_noise: float = setting(0.15, "Relative standard deviation of kick and pass speed", low=0.0, high=1.0)
-    kick_angle_noise: float = setting(0.12, "Standard deviation of the kick direction [rad] (calibrated)", low=0.0, high=1.0)
+    kick_angle_noise: float = setting(0.069, "Standard deviation of the kick direction [rad] (calibrated)", low=0.0, high=1.0)
     pass_angle_noise: float = setting(0.12, "Standard deviation of the pass direction [rad]", low=0.0, high=1.0)
     miskick_probability: float = setting(
-        0.08, "Probability that a kick or pass fails and the ball dribbles off sideways", low=0.0, high=1.0
+        0.0181, "Probability that a kick or pass fails and the ball dribbles off sideways (calibrated)", low=0.0, high=1.0
     )
     kick_aim_margin: float = setting(
         0.12, "KICK_TO_GOAL aims this far inside the post the goalie covers least [m]", low=0.0, high=0.4
@@ -98,13 +98,17 @@ class SimConfig:
     ball_friction: float = setting(0.5, "Deceleration of a rolling ball [m/s^2]", low=0.05, high=5.0)
     ball_restitution: float = setting(0.3, "Fraction of normal speed a ball keeps bouncing off a robot", low=0.0, high=1.0)
     # Opponents (reactive behaviours of the paper, section 6).
-    defender_speed: float = setting(0.2, "Defender's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
-    goalie_speed: float = setting(0.2, "Goalie's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
+    defender_speed: float = setting(0.1911, "Defender's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
+    goalie_speed: float = setting(0.1967, "Goalie's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
     goalie_depth: float = setting(
-        0.25, "While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated)",
+        0.4535, "While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated)",
         low=0.12, high=0.65,
     )
-    opponent_reach: float = setting(0.04, "Gap at which an opponent touches the ball [m] (calibrated)", low=0.0, high=0.2)
+    opponent_reaction_time: float = setting(
+        0.3797, "Opponents act on the ball as it was this long ago (vision and walking latency) [s] (calibrated)",
+        low=0.0, high=1.0,
+    )
+    opponent_reach: float = setting(0.0008, "Gap at which an opponent touches the ball [m] (calibrated)", low=0.0, high=0.2)
     defender_near_x: float = setting(
         1.0, "Defender's home region starts this far from the centre line, towards its goal [m]", low=0.0, high=1.5
     )
@@ -113,15 +117,15 @@ class SimConfig:
         low=0.8, high=1.8,
     )
     defender_half_width: float = setting(0.9, "Half width of the defender's home region [m]", low=0.3, high=1.8)
-    clear_speed: float = setting(2.0, "Mean speed of a defender's clearance [m/s]", low=0.5, high=5.0)
+    clear_speed: float = setting(2.2614, "Mean speed of a defender's clearance [m/s] (calibrated)", low=0.5, high=5.0)
     clear_side_angle: float = setting(
-        1.1, "Clearances go this far off straight back, to a random side [rad]", low=0.0, high=1.5708
+        1.3837, "Clearances go this far off straight back, to a random side [rad] (calibrated)", low=0.0, high=1.5708
     )
     clear_angle_noise: float = setting(
-        0.3, "Standard deviation of the clearance direction [rad] (calibrated)", low=0.0, high=3.2
+        0.5252, "Standard deviation of the clearance direction [rad] (calibrated)", low=0.0, high=3.2
     )
     steal_rate: float = setting(
-        1.5, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
+        2.4224, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
     )
 
 

@@ -55,15 +55,28 @@ Opponents
     Each has a home region it never leaves: the goalie the penalty area, the
     defender a box in front of it (``defender_near_x`` .. ``defender_far_x`` from
     the centre line, ``defender_half_width``). Both face the ball and walk to the
-    ball when it is inside their region. Otherwise the defender stands at the
-    point of its region's boundary nearest the ball, and the goalie guards its
-    goal ``goalie_depth`` in front of the goal line, on the line from the ball to
-    the goal centre (a goalie on the front edge of its area, as the paper's
-    literal rule puts it, leaves no shot at the goal; decided and measured). A defender that reaches a free ball in its
-    region clears it back, ``clear_side_angle`` off straight back to a random
-    side, with ``clear_angle_noise``; a ball held within
-    its reach is taken at ``steal_rate`` and cleared. Any goalie touch ends the
-    trial as ``BLOCK``.
+    ball when it is inside their region. Otherwise the defender walks back to
+    its home, the centre of its region, and the goalie guards its goal
+    ``goalie_depth`` in front of the goal line, on the line from the ball to the
+    goal centre (a goalie on the front edge of its area, as the paper's literal
+    rule puts it, leaves no shot at the goal; decided and measured). Both act on
+    the ball as they saw it ``opponent_reaction_time`` ago (its position minus
+    its velocity times that time): the latency of an AIBO's vision, world model
+    and walk. A defender that reaches a free ball in its region clears it back,
+    ``clear_side_angle`` off straight back to a random side, with
+    ``clear_angle_noise``; a ball held within its reach is taken at
+    ``steal_rate`` and cleared. Any goalie touch ends the trial as ``BLOCK``.
+
+    Why the defender goes home rather than along its region's boundary (the
+    domain notes' first reading of the paper's "remains in the boundary of its
+    home region"): a defender that shadows the ball along the near edge of its
+    region is a wall no play gets through. Measured with the CBR-alone team
+    over 300 trials: 72% of trials out, 1% goals; the best of 189 settings of
+    the noise and opponent parameters stayed 29 points from the paper's CBR
+    row (goal 11, out 48 %). We
+    read the paper's sentence as "stays within its home region", a zone
+    defender, which the paper's CBR row (78% of trials reach the goal line or
+    the goalie) needs.
 
 Physics
     Fixed time step ``dt``; robots are discs that cannot overlap (attackers give
@@ -106,6 +119,8 @@ Randomness
 
 Version history
     v1: first version (8 macro-actions, masked finished fields).
+    v2: the defender goes home when the ball is outside its region; opponents'
+        reaction time (the calibration, ``tools/calibrate.py``).
 """
 
 from __future__ import annotations

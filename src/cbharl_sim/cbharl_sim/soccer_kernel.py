@@ -239,16 +239,21 @@ def advance(
                 if t >= p.blocked_after and dribbled < 0.25 * p.dribble_speed * t:
                     end[r] = True  # blocked by a robot in the way
 
-        # -- opponents: to the ball inside their region; outside, the defender to the
-        # nearest boundary point, the goalie on the ball's line to its goal
+        # -- opponents react to the ball where it was reaction_time ago (its velocity
+        # extrapolated back): to the ball inside their region; outside, the defender
+        # back to its home (the region's centre), the goalie on the ball's line to its goal
+        seen_x = ball[i, 0] - ball_vel[i, 0] * p.opponent_reaction_time
+        seen_y = ball[i, 1] - ball_vel[i, 1] * p.opponent_reaction_time
         for o in (2, 3):
             reg = home_region(p, d, o)
-            tx = min(max(ball[i, 0], reg[0]), reg[2])
-            ty = min(max(ball[i, 1], reg[1]), reg[3])
-            if o == 3 and not _inside(ball[i, 0], ball[i, 1], reg, 0.0):
-                tx = gx - d * p.goalie_depth
-                ty = ball[i, 1] * p.goalie_depth / max(abs(gx - ball[i, 0]), p.goalie_depth)
-                ty = min(max(ty, -GOAL_HALF_WIDTH), GOAL_HALF_WIDTH)
+            tx, ty = seen_x, seen_y
+            if not _inside(seen_x, seen_y, reg, 0.0):
+                if o == 2:
+                    tx, ty = 0.5 * (reg[0] + reg[2]), 0.5 * (reg[1] + reg[3])
+                else:
+                    tx = gx - d * p.goalie_depth
+                    ty = seen_y * p.goalie_depth / max(abs(gx - seen_x), p.goalie_depth)
+                    ty = min(max(ty, -GOAL_HALF_WIDTH), GOAL_HALF_WIDTH)
             dx, dy = tx - pos[i, o, 0], ty - pos[i, o, 1]
             dist = math.hypot(dx, dy)
             reach = (p.defender_speed if o == 2 else p.goalie_speed) * dt

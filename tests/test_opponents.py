@@ -1,0 +1,69 @@
+"""The opponents' reactive behaviours: the defender's home, the goalie's guard, their reaction time."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from cbharl_sim import soccer_kernel as kernel
+from cbharl_sim.config import SimConfig
+from cbharl_sim.soccer import SoccerBatch
+from cbharl_sim.vocabulary import Action
+
+DEFENDER, GOALIE = 2, 3
+
+
+def field(config: SimConfig, ball, velocity=(0.0, 0.0), defender=None) -> SoccerBatch:
+    """One field with the attackers out of the way, a free ball as given."""
+    batch = SoccerBatch(config, 0, [0])
+    batch.reset()
+    batch.s.pos[0, :2] = [[-2.5, -1.5], [-2.5, 1.5]]
+    batch.s.ball[0] = ball
+    batch.s.ball_vel[0] = velocity
+    if defender is not None:
+        batch.s.pos[0, DEFENDER] = defender
+    return batch
+
+
+def wait(batch: SoccerBatch, ticks: int) -> None:
+    for _ in range(ticks):
+        batch.step(np.where(batch.s.must_decide, int(Action.WAIT), -1))
+
+
+def test_the_defender_goes_home_while_the_ball_is_outside_its_region():
+    config = SimConfig()
+    x_lo, y_lo, x_hi, y_hi = kernel.home_region(kernel.params(config), 1.0, DEFENDER)
+    home = np.array([(x_lo + x_hi) / 2, (y_lo + y_hi) / 2])
+    # A still ball on the wing in front of the region; the defender starts in the region's near corner.
+    batch = field(config, ball=(0.3, 1.5), defender=(x_lo, y_hi))
+    wait(batch, int(10.0 / config.dt))
+    assert np.linalg.norm(batch.s.pos[0, DEFENDER] - home) < 1e-6
+    assert not batch.s.done[0]
+
+
+def test_the_defender_goes_to_a_ball_inside_its_region():
+    config = SimConfig()
+    x_lo, y_lo, x_hi, y_hi = kernel.home_region(kernel.params(config), 1.0, DEFENDER)
+    ball = np.array([x_lo + 0.2, y_hi - 0.2])
+    batch = field(config, ball=ball)
+    start = np.linalg.norm(batch.s.pos[0, DEFENDER] - ball)
+    wait(batch, 20)
+    assert np.linalg.norm(batch.s.pos[0, DEFENDER] - ball) < start - 15 * config.defender_speed * config.dt
+
+
+@pytest.mark.parametrize("reaction_time", [0.0, 0.5])
+def test_the_goalie_reacts_to_the_ball_as_it_was_reaction_time_ago(reaction_time):
+    """A ball rolling across the penalty area: the goalie walks to where it saw it."""
+    config = dataclasses.replace(SimConfig(), opponent_reaction_time=reaction_time)
+    ball, velocity = np.array([2.3, 0.2]), np.array([0.0, 1.0])
+    batch = field(config, ball=ball, velocity=velocity)
+    batch.s.pos[0, GOALIE] = (2.55, 0.2)
+    before = batch.s.pos[0, GOALIE].copy()
+    wait(batch, 1)
+    step = batch.s.pos[0, GOALIE] - before
+    seen = ball - velocity * reaction_time
+    towards = (seen - before) / np.linalg.norm(seen - before)
+    assert np.linalg.norm(step) == pytest.approx(config.goalie_speed * config.dt)
+    assert step @ towards == pytest.approx(np.linalg.norm(step))
