@@ -24,7 +24,7 @@ BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name
 	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py \
 	src/cbharl_sim/cbharl_sim/config.py tools/gen_params_yaml.py
 
-.PHONY: all setup build test run clean bench-sim experiment
+.PHONY: all setup build test run clean bench-sim experiment soak
 
 all: setup
 
@@ -66,6 +66,12 @@ test: setup
 RUN_TRIALS ?= 400
 run: setup
 	$(WSRUN) $(PY) -m cbharl_agents.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 --out results/cbhaql-seed1
+
+# Long reliability checks, not part of `make test` (nor CI): the graph in realtime for
+# SOAK_MINUTES (RSS growth, late ticks), then 20 learner kills; figures in README, section Reliability.
+SOAK_MINUTES ?= 10
+soak: setup
+	$(WSRUN) $(PY) tools/soak.py --minutes $(SOAK_MINUTES)
 
 bench-sim: setup
 	$(WSRUN) $(PY) tools/bench_sim.py

@@ -9,8 +9,9 @@ LD_LIBRARY_PATH only at process start): `make test` or `tools/wsrun python -m py
 from __future__ import annotations
 
 import os
+import re
 import secrets
-import selectors
+import select
 import signal
 import subprocess
 import time
@@ -41,22 +42,31 @@ def pytest_report_header() -> str:
     return f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
 
 
-def wait_for_line(proc: subprocess.Popen, expected: str, timeout: float) -> None:
-    """Read ``proc``'s stdout until a line equals ``expected``; fail after ``timeout`` s."""
+def wait_for_line(proc: subprocess.Popen, expected: str | re.Pattern, timeout: float) -> str:
+    """Read ``proc``'s stdout until a line equals ``expected`` (or, a pattern, matches it); return that line.
+
+    Fails after ``timeout`` s, or when the process ends first. Reads the pipe itself (not
+    through ``proc.stdout``'s buffer, which ``select`` cannot see into) and keeps what it
+    read past the line for the next call.
+    """
     deadline = time.monotonic() + timeout
-    seen = []
-    with selectors.DefaultSelector() as selector:
-        selector.register(proc.stdout, selectors.EVENT_READ)
-        while time.monotonic() < deadline:
-            if not selector.select(timeout=max(0.0, deadline - time.monotonic())):
-                break
-            line = proc.stdout.readline()
-            if not line:  # the process ended
-                break
+    fd = proc.stdout.fileno()
+    pending, seen = getattr(proc, "unread_output", ""), []
+    while True:
+        while "\n" in pending:
+            line, pending = pending.split("\n", 1)
             seen.append(line)
-            if line.strip() == expected:
-                return
-    pytest.fail(f"{proc.args} did not print {expected!r} within {timeout:g} s; printed: {''.join(seen)!r}")
+            if line.strip() == expected if isinstance(expected, str) else expected.search(line):
+                proc.unread_output = pending
+                return line
+        remaining = deadline - time.monotonic()
+        if remaining <= 0 or not select.select([fd], [], [], remaining)[0]:
+            break
+        chunk = os.read(fd, 65536)
+        if not chunk:  # the process ended
+            break
+        pending += chunk.decode(errors="replace")
+    pytest.fail(f"{proc.args} did not print {expected!r} within {timeout:g} s; printed: {seen + [pending]!r}")
 
 
 @pytest.fixture

@@ -5,6 +5,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -85,6 +88,42 @@ def test_corrupt_or_mismatching_files_are_refused_with_one_line(tmp_path):
     assert "alpha" in refused(data, config=dataclasses.replace(LearnerConfig(), alpha=0.5))
     with pytest.raises(CheckpointError, match="cannot read"):
         checkpoint.load(tmp_path / "missing.ckpt", robot=0, **IDENTITY)
+
+
+# Saves checkpoints (prepared bytes: what checkpoint.save writes) in a loop, printing how many it finished.
+WRITER = """
+import pathlib, sys
+from cbharl_sim.files import atomic_write
+payloads = [p.read_bytes() for p in sorted(pathlib.Path(sys.argv[2]).iterdir())]
+saves = 0
+while True:
+    atomic_write(sys.argv[1], payloads[saves % len(payloads)])
+    saves += 1
+    print(saves, flush=True)
+"""
+
+
+def test_a_writer_killed_mid_save_twenty_times_leaves_a_whole_checkpoint_every_time(tmp_path):
+    learner = played_learner()
+    versions = tmp_path / "versions"
+    for trials in range(3):
+        files.atomic_write(versions / f"{trials}.ckpt", checkpoint.checkpoint_bytes(learner, trials=trials, **IDENTITY))
+    path = tmp_path / "attacker1.ckpt"
+    rng = np.random.default_rng(SEED)
+    interrupted = 0
+    for _ in range(20):
+        writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path), str(versions)], stdout=subprocess.PIPE, text=True)
+        first = writer.stdout.readline()  # it saved once: from now on it is nearly always inside a save
+        time.sleep(rng.uniform(0.0, 0.03))
+        writer.kill()
+        saves = int([first, *writer.stdout.read().split()][-1])
+        writer.wait()
+        writer.stdout.close()
+        loaded = checkpoint.load(path, robot=0, shape=learner.tables.q.shape, **IDENTITY)  # never corrupt, never half
+        assert loaded.trials in ((saves - 1) % 3, saves % 3)  # the last save it finished, or the one it was making
+        interrupted += len(checkpoint.remove_stale_temporaries(path))
+    assert interrupted >= 5, "too few kills landed inside a save to test anything"
+    assert [p.name for p in tmp_path.iterdir() if p.is_file()] == ["attacker1.ckpt"]
 
 
 def test_atomic_write_replaces_whole_files(tmp_path):

@@ -1,11 +1,20 @@
-"""The whole graph through the launcher: nodes as processes, names, Ctrl-C, namespaces, lockstep equivalence.
+"""The whole graph through the launcher: nodes as processes, names, Ctrl-C, namespaces, lockstep equivalence, faults.
 
-Seven launcher runs go at once (their graphs are latency-bound, so together they take
-about as long as the slowest), each under its own namespace but one, in the test's
-ROS domain: that they do not disturb each other is itself part of the test.
+Nine launcher runs go at once (their graphs are latency-bound, so together they take
+about as long as the slowest), each under its own namespace but one. The six that play
+share the test's ROS domain: that they do not disturb each other is itself part of the
+test. The three that SIGKILL nodes (``dies``, ``kills``, ``sim_restart``) each have a
+domain of their own: every participant of a domain must time out a killed one, and
+Fast DDS 2.14 can deadlock when that check meets the removal of another participant's
+endpoints (eProsima/Fast-DDS#6502; it hung this test's own process once, with all
+nine graphs in one domain); fewer participants per domain make it rarer. Meanwhile a
+packet capture on every interface but loopback watches for the graphs' UDP.
 
-* ``main``: CB-HAQL, no namespace: 20 trials, the names and types on the graph, then
-  SIGINT to the launcher: everything stops within 10 s.
+* ``main``: CB-HAQL, no namespace, started without ``ROS_AUTOMATIC_DISCOVERY_RANGE``
+  (its nodes must get ``LOCALHOST``): the names and types on the graph; after 20
+  trials it is paused, and once the other runs are over (the 10 s limit is the
+  launcher's, not this test's eight other graphs'), SIGINT to the launcher: everything
+  stops within 10 s, every checkpoint loads.
 * ``eq_<algorithm>``: 50 lockstep trials of q, haql, cbhaql and cbr, which must equal
   ``teams.make_team`` + ``teams.play`` in-process (outcomes; final Q-tables from the
   learners' checkpoints), with zero retrieval timeouts.
@@ -14,11 +23,20 @@ ROS domain: that they do not disturb each other is itself part of the test.
   ``resume``: the run still equals the uninterrupted in-process one.
 * ``dies``: a learner is killed (SIGKILL): the launcher stops the graph and exits 1
   naming it.
+* ``kills``: Q-learning with ``--respawn`` and a checkpoint every trial; both learners
+  are SIGKILLed, three times (right after a trial ends, when they save): every
+  checkpoint on disk loads after each kill, each respawned learner resumes from its
+  checkpoint and the graph goes on; then Ctrl-C. (20 kills of a process saving
+  checkpoints: ``test_checkpoint.py``; 20 kills through the launcher: ``make soak``.)
+* ``sim_restart``: CB-HAQL with ``--respawn``; the simulator is SIGKILLed after 10
+  trials and respawned: the learners (the same processes) see the trial counter go
+  back and carry on to the end.
 """
 
 from __future__ import annotations
 
 import csv
+import faulthandler
 import functools
 import json
 import os
@@ -32,7 +50,8 @@ import time
 import numpy as np
 import pytest
 from cbharl_msgs.msg import TrialResult
-from rosprobe import Probe
+from std_srvs.srv import Trigger
+from rosprobe import Probe, UdpCapture, alive, dds_ports, environ_of, spin_all, udp_ports_of
 
 from cbharl_agents import checkpoint, teams
 from cbharl_agents.learner import LearnerConfig
@@ -51,18 +70,34 @@ ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
 MAIN_TRIALS = 20
 RESUME_AFTER = 15  # trials before learner attacker1 of eq_resume is stopped
 DIE_AFTER = 5
-DEADLINE = 300.0  # [s] for all runs together (two cores, seven graphs)
+KILL_ROUNDS = 3  # each kills both learners
+TRIALS_BETWEEN_KILLS = 2  # the respawned learners must have played (and saved) before the next round
+SIM_RESTART_TRIALS = 30
+SIM_KILL_AFTER = 10
+# [s] for all runs together (two cores, nine graphs; 70-90 s usually): well inside the
+# module's timeout, so that a hang fails with what each launcher was doing.
+DEADLINE = 170.0
+CLOSE_TIMEOUT = 30.0  # [s] for the test's own ROS nodes to close (see Fast-DDS#6502 above) before the run is ended
+SHARED_DOMAIN = int(os.environ["ROS_DOMAIN_ID"])
+
+
+def own_domain(k: int) -> int:
+    """The k-th domain (k >= 1) after the test's, within 1..101."""
+    return (SHARED_DOMAIN - 1 + k) % 101 + 1
 
 
 class Run:
     """One launcher process; its output lines are collected by a thread."""
 
-    def __init__(self, name: str, out, *args: str) -> None:
+    def __init__(self, name: str, out, *args: str, env: dict | None = None, domain: int = SHARED_DOMAIN) -> None:
         self.name = name
         self.out = out
+        self.domain = domain
         self.namespace = next((args[i + 1] for i, a in enumerate(args) if a == "--namespace"), "")
         argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--seed", str(SEED), "--out", str(out), *args]
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+        env = dict(os.environ if env is None else env) | {"ROS_DOMAIN_ID": str(domain)}
+        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                                     env=env)  # fmt: skip
         self.lines: list[str] = []
         self.thread = threading.Thread(target=lambda: self.lines.extend(iter(self.proc.stdout.readline, "")), daemon=True)
         self.thread.start()
@@ -71,6 +106,10 @@ class Run:
         self.sigint_at: float | None = None
         self.exit_at: float | None = None
         self.acted = False
+        self.environ: dict[str, dict] = {}  # node name -> its environment
+        self.kills: list[dict] = []  # kills: robot, pid, what its checkpoint on disk was afterwards
+        self.kill_at: float | None = None
+        self.paused_at: float | None = None
 
     def name_of(self, topic: str) -> str:
         return f"/{self.namespace}{topic}" if self.namespace else topic
@@ -88,17 +127,17 @@ class Run:
     def output(self) -> str:
         return "".join(self.lines)
 
+    def state(self) -> str:
+        """What it was doing, for a failure message: results so far, its output and its nodes' logs (last lines)."""
+        logs = [f"--- {log.name}:\n" + "\n".join(log.read_text(errors="replace").splitlines()[-6:])
+                for log in sorted((self.out / "logs").glob("*.log"))]  # fmt: skip
+        return (f"launcher {self.name} ({len(self.results)} results, running: {self.proc.poll() is None}); its output ends:\n"
+                + "".join(self.lines[-8:]) + "\n".join(logs))  # fmt: skip
 
-def alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    try:
-        with open(f"/proc/{pid}/stat") as stat:
-            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except OSError:
-        return False
+
+def load_checkpoint(run: Run, robot: int, algorithm: str):
+    return checkpoint.load(run.out / "checkpoints" / f"attacker{robot + 1}.ckpt", algorithm=algorithm, seed=SEED, session=0,
+                           robot=robot, config=LearnerConfig())  # fmt: skip
 
 
 def snapshot(probe: Probe) -> dict:
@@ -111,35 +150,93 @@ def snapshot(probe: Probe) -> dict:
     }
 
 
+def kill_learners(run: Run, rng: np.random.Generator, now: float) -> None:
+    """The ``kills`` run: SIGKILL both learners soon after a trial ends, KILL_ROUNDS times; then Ctrl-C."""
+    rounds = len(run.kills) // 2
+    pids = run.pids()
+    respawned = all(len(pids.get(f"learner_attacker{r + 1}", [])) == 1 + rounds for r in (0, 1))
+    if not respawned or len(run.results) < (run.kills[-1]["results"] if run.kills else 0) + TRIALS_BETWEEN_KILLS:
+        return
+    if rounds == KILL_ROUNDS:
+        run.acted, run.sigint_at = True, now
+        os.kill(run.proc.pid, signal.SIGINT)
+        return
+    if run.kill_at is None:
+        run.kill_at = now + rng.uniform(0.0, 0.05)  # somewhere in the learners' terminal updates and saves
+        return
+    if now < run.kill_at:
+        return
+    run.kill_at = None
+    for robot in (0, 1):
+        pid = pids[f"learner_attacker{robot + 1}"][-1]
+        os.kill(pid, signal.SIGKILL)
+        while alive(pid):
+            time.sleep(0.005)
+        try:
+            on_disk = load_checkpoint(run, robot, "q").trials
+        except checkpoint.CheckpointError as err:
+            on_disk = str(err)
+        run.kills.append({"robot": robot, "pid": pid, "results": len(run.results), "checkpoint": on_disk})
+
+
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def capture():
+    """A capture of every UDP datagram on every interface but loopback, for the whole module."""
+    udp = UdpCapture()
+    udp.graph_ports = set()  # filled by ``runs``: the UDP ports every graph process held
+    yield udp
+    udp.close()
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory, capture):
     base = tmp_path_factory.mktemp("graphs")
     started = time.monotonic()
-    all_runs = {"main": Run("main", base / "main", "--algorithm", "cbhaql", "--trials", "1000")}
+    rng = np.random.default_rng(SEED)
+    no_range = {k: v for k, v in os.environ.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}  # the launcher's default applies
+    all_runs = {"main": Run("main", base / "main", "--algorithm", "cbhaql", "--trials", "1000", env=no_range)}
     for algorithm in ALGORITHMS:
         all_runs[algorithm] = Run(algorithm, base / algorithm, "--algorithm", algorithm, "--trials", str(EQ_TRIALS),
                                   "--namespace", f"eq_{algorithm}")  # fmt: skip
     all_runs["resume"] = Run("resume", base / "resume", "--algorithm", "cbhaql", "--trials", str(EQ_TRIALS),
                              "--namespace", "eq_resume", "--respawn")  # fmt: skip
-    all_runs["dies"] = Run("dies", base / "dies", "--algorithm", "q", "--trials", "1000", "--namespace", "dies")
-    probe = Probe("learner_graph_probe")
+    all_runs["dies"] = Run("dies", base / "dies", "--algorithm", "q", "--trials", "1000", "--namespace", "dies",
+                           domain=own_domain(1))  # fmt: skip
+    all_runs["kills"] = Run("kills", base / "kills", "--algorithm", "q", "--trials", "100000", "--namespace", "kills",
+                            "--respawn", "--max-respawns", str(KILL_ROUNDS), "--checkpoint-every", "1", domain=own_domain(2))  # fmt: skip
+    all_runs["sim_restart"] = Run("sim_restart", base / "sim_restart", "--algorithm", "cbhaql", "--trials", str(SIM_RESTART_TRIALS),
+                                  "--namespace", "sim_restart", "--respawn", domain=own_domain(3))  # fmt: skip
+    probes = {domain: Probe("learner_graph_probe", domain) for domain in sorted({run.domain for run in all_runs.values()})}
+    probe = probes[SHARED_DOMAIN]
     try:
         for run in all_runs.values():
-            run.results = probe.record(TrialResult, run.name_of(graph.TRIAL_RESULT), graph.TRIAL_RESULT_QOS)
+            run.results = probes[run.domain].record(TrialResult, run.name_of(graph.TRIAL_RESULT), graph.TRIAL_RESULT_QOS)
         deadline = time.monotonic() + DEADLINE
+        ports_checked = 0.0
         while any(run.proc.poll() is None for run in all_runs.values()):
             if time.monotonic() > deadline:
-                break
-            probe.spin_for(0.05)
+                hung = [run.state() for run in all_runs.values() if run.proc.poll() is None]
+                pytest.fail(f"{len(hung)} launcher runs did not end within {DEADLINE:g} s:\n\n" + "\n\n".join(hung))
+            spin_all(probes.values(), 0.05)
             now = time.monotonic()
+            if now - ports_checked > 1.0:
+                ports_checked = now
+                graph_pids = [run.proc.pid for run in all_runs.values()]
+                graph_pids += [pid for run in all_runs.values() for pids in run.pids().values() for pid in pids]
+                capture.graph_ports |= udp_ports_of(graph_pids)
             for run in all_runs.values():
                 if run.proc.poll() is not None:
                     run.exit_at = run.exit_at or now
                     continue
                 if run.snapshot is None and len(run.results) >= 10:
+                    run.snapshot = snapshot(probes[run.domain])
+                    run.environ = {name: environ_of(pids[-1]) for name, pids in run.pids().items() if alive(pids[-1])}
+                if run.name == "main" and len(run.results) >= MAIN_TRIALS and run.paused_at is None:
                     run.snapshot = snapshot(probe)
-                if run.name == "main" and len(run.results) >= MAIN_TRIALS and not run.acted:
-                    run.snapshot = snapshot(probe)
+                    assert probe.call(Trigger, "/simulator/pause", Trigger.Request()).success  # it waits, idle, for the others
+                    run.paused_at = now
+                others_over = all(other.proc.poll() is not None for other in all_runs.values() if other is not run)
+                if run.name == "main" and run.paused_at is not None and others_over and not run.acted:
                     run.acted, run.sigint_at = True, now
                     os.kill(run.proc.pid, signal.SIGINT)
                 if run.name == "resume" and len(run.results) >= RESUME_AFTER and not run.acted:
@@ -148,12 +245,18 @@ def runs(tmp_path_factory):
                 if run.name == "dies" and len(run.results) >= DIE_AFTER and not run.acted:
                     run.acted = True
                     os.kill(run.pids()["learner_attacker2"][-1], signal.SIGKILL)
+                if run.name == "kills" and not run.acted:
+                    kill_learners(run, rng, now)
+                if run.name == "sim_restart" and len(run.results) >= SIM_KILL_AFTER and not run.acted:
+                    run.acted = True
+                    os.kill(run.pids()["simulator"][-1], signal.SIGKILL)
         for run in all_runs.values():
             run.exit_at = run.exit_at or time.monotonic()
-        print(f"all launcher runs took {time.monotonic() - started:.1f} s")
+        stopped = {run.name: f"{run.exit_at - run.sigint_at:.1f} s" for run in all_runs.values() if run.sigint_at}
+        print(f"all launcher runs took {time.monotonic() - started:.1f} s: "
+              + ", ".join(f"{run.name} {run.exit_at - started:.0f} s" for run in all_runs.values()) + f"; Ctrl-C to exit: {stopped}")  # fmt: skip
         yield all_runs
     finally:
-        probe.close()
         for run in all_runs.values():  # whatever happened: no process outlives the tests
             if run.proc.poll() is None:
                 os.killpg(run.proc.pid, signal.SIGKILL)
@@ -163,6 +266,13 @@ def runs(tmp_path_factory):
                     if alive(pid):
                         os.killpg(pid, signal.SIGKILL)
             run.thread.join(timeout=5)
+        # A middleware deadlock would hang here holding the GIL, where no pytest timeout can fire:
+        # then dump every thread's stack (into the run's folder) and end the test run.
+        with (base / "close-hang.txt").open("w") as dump:
+            faulthandler.dump_traceback_later(CLOSE_TIMEOUT, exit=True, file=dump)
+            for each in probes.values():
+                each.close()
+            faulthandler.cancel_dump_traceback_later()
 
 
 @functools.lru_cache(maxsize=None)
@@ -185,8 +295,7 @@ def graph_run(run: Run, algorithm: str):
     if algorithm != "cbr":
         tables = []
         for robot in (0, 1):
-            ckpt = checkpoint.load(run.out / "checkpoints" / f"attacker{robot + 1}.ckpt", algorithm=algorithm, seed=SEED,
-                                   session=0, robot=robot, config=LearnerConfig())  # fmt: skip
+            ckpt = load_checkpoint(run, robot, algorithm)
             assert ckpt.trials == EQ_TRIALS
             tables.append(ckpt.q[0])
     return rows, outcomes, tables
@@ -232,6 +341,7 @@ def test_the_launcher_runs_the_graph_and_ctrl_c_stops_everything(runs):
     assert report["config"]["learner"]["alpha"] == 0.9 and report["seed"] == SEED
     assert len(list(csv.DictReader((run.out / "trials.csv").open()))) == report["trials_played"]
     assert {p.name for p in (run.out / "checkpoints").iterdir()} == {"attacker1.ckpt", "attacker2.ckpt"}
+    assert all(load_checkpoint(run, robot, "cbhaql").trials >= MAIN_TRIALS - 1 for robot in (0, 1))
     assert (run.out / "learning_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
@@ -277,3 +387,59 @@ def test_a_node_that_dies_stops_the_launcher_naming_it(runs):
     last = run.output.strip().splitlines()
     assert any("learner_attacker2" in line and "exited with code" in line for line in last), run.output
     assert not [name for name, ps in run.pids().items() if any(alive(p) for p in ps)]
+
+
+def test_killed_learners_leave_every_checkpoint_whole_and_each_respawn_resumes(runs):
+    run = runs["kills"]
+    assert len(run.kills) == 2 * KILL_ROUNDS, run.state()
+    assert run.proc.returncode == 130, run.output  # stopped by Ctrl-C after the last kill
+    bad = [kill for kill in run.kills if not isinstance(kill["checkpoint"], int)]
+    assert not bad, f"checkpoints that did not load right after a kill: {bad}"
+    for robot in (0, 1):
+        on_disk = [kill["checkpoint"] for kill in run.kills if kill["robot"] == robot]
+        assert on_disk == sorted(on_disk) and on_disk[0] >= 1, on_disk  # saved every trial, never went back
+        # Every respawned learner said it resumed from the checkpoint and made decisions again (the graph went on).
+        log = (run.out / "logs" / f"learner_attacker{robot + 1}.log").read_text()
+        assert log.count("resumed after") == KILL_ROUNDS, log[-2000:]
+        assert load_checkpoint(run, robot, "q").trials > on_disk[-1]
+    report = json.loads((run.out / "run.json").read_text())
+    assert [report["nodes"][f"learner_attacker{r}"]["respawns"] for r in (1, 2)] == [KILL_ROUNDS] * 2
+    assert not [p.name for p in (run.out / "checkpoints").iterdir() if p.suffix != ".ckpt"], "a half-written file was left"
+    assert not [name for name, ps in run.pids().items() if any(alive(p) for p in ps)]
+
+
+def test_learners_carry_on_through_a_simulator_restart(runs):
+    run = runs["sim_restart"]
+    assert run.proc.returncode == 0, run.output
+    pids = run.pids()
+    assert len(pids["simulator"]) == 2 and len(pids["learner_attacker1"]) == len(pids["learner_attacker2"]) == 1, pids
+    trials = [msg.trial for _, msg in run.results]
+    assert trials.index(0, 1) >= SIM_KILL_AFTER  # the counter went back to 0 after the restart
+    rows = list(csv.DictReader((run.out / "trials.csv").open()))
+    assert len(rows) == SIM_RESTART_TRIALS
+    for robot in (0, 1):
+        log = (run.out / "logs" / f"learner_attacker{robot + 1}.log").read_text()
+        assert "went back to 0" in log, log[-2000:]
+        # One trial was cut short by the restart (no terminal update); every other one was learned.
+        assert load_checkpoint(run, robot, "cbhaql").trials in (SIM_RESTART_TRIALS - 1, SIM_RESTART_TRIALS)
+
+
+def test_the_launchers_nodes_keep_dds_on_loopback_by_default(runs):
+    environ = runs["main"].environ
+    assert set(environ) == {"simulator", "retrieval", "learner_attacker1", "learner_attacker2"}, runs["main"].output
+    assert {name: env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") for name, env in environ.items()} == dict.fromkeys(environ, "LOCALHOST")
+
+
+def test_no_udp_datagram_of_the_graphs_leaves_loopback(runs, capture):
+    nonce = f"cbharl capture check {os.getpid()} {time.monotonic()}".encode()
+    sent = capture.send_canary(nonce)
+    time.sleep(0.5)
+    capture.close()
+    assert sent, f"no interface but loopback is up to check the capture with: {capture.interfaces}"
+    seen = {d.interface for d in capture.datagrams if d.payload.startswith(nonce[:32])}
+    assert seen == set(sent), f"the capture did not see its own datagram on {set(sent) - seen}"
+    assert capture.graph_ports, "no UDP socket of the graphs was found"
+    ports = {port for domain in {run.domain for run in runs.values()} for port in dds_ports(domain)}
+    leaked = [d for d in capture.datagrams
+              if d.source_port in capture.graph_ports or (d.rtps and (d.destination_port in ports or d.source_port in ports))]  # fmt: skip
+    assert not leaked, "UDP of the graphs outside loopback:\n" + "\n".join(map(str, leaked[:20]))

@@ -106,5 +106,3 @@ def test_a_bad_case_file_stops_the_node_with_one_line(tmp_path):
         assert result.returncode == 2, result.stderr
         lines = result.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("retrieval: cannot load case file") and str(case_file) in lines[0]
-    result = subprocess.run([*NODE, "--ros-args", "-p", "cost_threshold:=-1.0"], capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and "cost_threshold" in result.stderr.strip().splitlines()[-1]

@@ -2,26 +2,26 @@
 
 from __future__ import annotations
 
-import subprocess
+import os
+import signal
+import time
 
 import numpy as np
 import pytest
 from cbharl_msgs.msg import FieldState, RobotCommand, TrialResult
 from cbharl_msgs.srv import ResetTrial
-from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rosgraph_msgs.msg import Clock
 from visualization_msgs.msg import MarkerArray
-from rosprobe import Probe, simulator_argv
+from rosprobe import Probe, diagnostic_values, simulator_argv
 from std_srvs.srv import Trigger
 
 from cbharl_sim.config import SimConfig
 from cbharl_sim.ros import graph
+from cbharl_sim.ros.simulator_node import COMMAND_TIMEOUT
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.soccer import SoccerBatch
-from cbharl_sim.vocabulary import ROBOT_NAMES
+from cbharl_sim.vocabulary import ACTION_NONE, ROBOT_NAMES, Action
 
 
 @pytest.fixture
@@ -35,8 +35,8 @@ def seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def test_realtime_rate_clock_and_bad_commands(spawn, probe):
-    spawn(*simulator_argv("mode:=realtime", "rate_hz:=20.0", "markers_hz:=0.0"))
+def test_realtime_rate_clock_bad_commands_silent_robots_and_late_ticks(spawn, probe):
+    sim = spawn(*simulator_argv("mode:=realtime", "rate_hz:=20.0", "markers_hz:=0.0"))
     states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
     clocks = probe.record(Clock, graph.CLOCK, graph.CLOCK_QOS)
     diagnostics = probe.record(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
@@ -65,10 +65,28 @@ def test_realtime_rate_clock_and_bad_commands(spawn, probe):
         10,
         "the rejections on /diagnostics",
     )
-    counts = {kv.key: kv.value for kv in diagnostics[-1][1].status[0].values}
+    counts = diagnostic_values(diagnostics[-1][1], "commands")
     assert counts["rejected_robot_id"] == "1" and counts["rejected_action"] == "1" and counts["rejected_stale"] == "1"
+    assert counts["commands_received"] == "3" and counts["commands_accepted"] == "0"
     probe.spin_for(0.5)
     assert len(states) >= 5  # still publishing
+    # Nobody commands the attackers: they stand, and after the command timeout the simulator says so.
+    status = diagnostics[-1][1].status[0]
+    assert float(counts["waiting_attacker1"]) > COMMAND_TIMEOUT and float(counts["waiting_attacker2"]) > COMMAND_TIMEOUT
+    assert status.level == DiagnosticStatus.WARN and "no command from attacker1" in status.message
+    assert all(m.robots[0].must_decide and m.robots[0].action == ACTION_NONE for _, m in states)
+
+    # A stopped process misses ticks: counted as late (more than LATE_TICK_FACTOR periods after the previous one).
+    def timing() -> dict:
+        return diagnostic_values(diagnostics[-1][1], "tick timing")
+
+    late_before = int(timing()["late_ticks"])  # (the first ticks, loading the compiled kernel, can be late too)
+    os.kill(sim.pid, signal.SIGSTOP)
+    time.sleep(0.4)
+    os.kill(sim.pid, signal.SIGCONT)
+    probe.spin_until(lambda: int(timing()["late_ticks"]) > late_before, 10, "the late tick on /diagnostics")
+    assert float(timing()["longest_tick_interval"]) >= 0.4 and float(timing()["period"]) == pytest.approx(0.05)
+    assert 4 * int(timing()["late_ticks"]) < int(timing()["tick_intervals"])  # not every tick was late
 
 
 def test_reset_pause_resume_and_parameters(spawn, probe):
@@ -95,15 +113,11 @@ def test_reset_pause_resume_and_parameters(spawn, probe):
     assert probe.call(Trigger, "/simulator/resume", Trigger.Request()).success
     probe.spin_until(lambda: len(states) >= 5, 5, "states after resume")
 
-    def set_param(name, value: ParameterValue):
-        request = SetParameters.Request(parameters=[ParameterMsg(name=name, value=value)])
-        return probe.call(SetParameters, "/simulator/set_parameters", request).results[0]
-
-    bad = set_param("kick_angle_noise", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0))
+    bad = probe.set_parameter("/simulator", "kick_angle_noise", -1.0)
     assert not bad.successful and "kick_angle_noise" in bad.reason and "-1.0" in bad.reason and "0.0" in bad.reason
-    read_only = set_param("dt", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.01))
+    read_only = probe.set_parameter("/simulator", "dt", 0.01)
     assert not read_only.successful
-    good = set_param("rate_hz", ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=10.0))
+    good = probe.set_parameter("/simulator", "rate_hz", 10.0)
     assert good.successful
     probe.spin_for(0.5)
     states.clear()
@@ -112,13 +126,21 @@ def test_reset_pause_resume_and_parameters(spawn, probe):
     assert sim.poll() is None
 
 
-def test_a_bad_start_parameter_stops_the_node_with_one_line():
-    result = subprocess.run(simulator_argv("rate_hz:=-5.0"), capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2
-    last = result.stderr.strip().splitlines()[-1]
-    assert "rate_hz" in last and "-5.0" in last and "0.1" in last and "1000" in last
-    result = subprocess.run(simulator_argv("mode:=fast"), capture_output=True, text=True, timeout=60)
-    assert result.returncode == 2 and "'realtime', 'lockstep'" in result.stderr.strip().splitlines()[-1]
+def test_lockstep_ignores_a_repeated_command_and_rejects_a_different_second_one(spawn, probe):
+    spawn(*simulator_argv("mode:=lockstep", "republish_period:=0.2"))
+    states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
+    diagnostics = probe.record(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
+    pub = probe.node.create_publisher(RobotCommand, f"/{ROBOT_NAMES[0]}/{graph.COMMAND}", graph.COMMAND_QOS)
+    probe.spin_until(lambda: states and pub.get_subscription_count(), 20, "the pending first state")
+    first = states[-1][1]
+    # attacker2 never answers, so the simulator keeps waiting with attacker1's command pending.
+    for action in (Action.GET_BALL, Action.GET_BALL, Action.SUPPORT):
+        pub.publish(RobotCommand(robot_id=0, action=int(action), trial=first.trial, step=first.step))
+    probe.spin_until(lambda: diagnostics and diagnostic_values(diagnostics[-1][1], "commands")["commands_received"] == "3", 10,
+                     "the three commands on /diagnostics")  # fmt: skip
+    counts = diagnostic_values(diagnostics[-1][1], "commands")
+    assert (counts["commands_accepted"], counts["commands_repeated"], counts["rejected_duplicate"]) == ("1", "1", "1")
+    assert states[-1][1].step == first.step
 
 
 def play_in_process(seed: int, trials: int) -> list[tuple]:

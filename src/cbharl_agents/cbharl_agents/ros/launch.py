@@ -66,7 +66,7 @@ SIGINT_GRACE = 5.0  # [s] after SIGINT, then SIGTERM
 SIGTERM_GRACE = 5.0  # [s] after SIGTERM, then SIGKILL
 START_TIMEOUT = 60.0  # [s] for the simulator and the service to appear
 STATS_TIMEOUT = 10.0  # [s] after the last trial result, for the learners' last statistics
-MAX_RESPAWNS = 5  # per node
+MAX_RESPAWNS = 5  # per node, unless --max-respawns
 DISCOVERY_SETTLE = 0.5  # [s] realtime: the simulator stays paused this long after it is seen
 REPUBLISH_PERIOD = 0.2  # [s] lockstep: a learner that starts late gets the pending state this soon
 OUTCOMES = (Outcome.GOAL, Outcome.CLOSE, Outcome.BLOCK, Outcome.OUT, Outcome.TIMEOUT)
@@ -188,11 +188,17 @@ def trials_csv(rows: list[dict]) -> str:
     return buffer.getvalue()
 
 
-def learning_curve_png(outcomes: list[int], title: str) -> bytes:
-    """The moving averages of goal, close, block and out over the trials, as PNG bytes."""
+def load_plotting() -> None:
+    """Import matplotlib (Agg): half a CPU second, better spent at start than on the way out (Ctrl-C must be quick)."""
     import matplotlib
 
     matplotlib.use("Agg")
+    import matplotlib.figure  # noqa: F401
+
+
+def learning_curve_png(outcomes: list[int], title: str) -> bytes:
+    """The moving averages of goal, close, block and out over the trials, as PNG bytes."""
+    load_plotting()
     from matplotlib.figure import Figure
 
     window = CURVE_WINDOW
@@ -237,6 +243,7 @@ class Launcher:
         self.first_trial_time: float | None = None
         self.sim_trials = args.trials  # max_trials of the running simulator
         self.sim_done = False  # it played them all
+        self.curve: bytes | None = None  # learning_curve.png, drawn while the nodes stop
 
     # -------------------------------------------------------------- processes
     def specs(self) -> list[NodeSpec]:
@@ -312,7 +319,7 @@ class Launcher:
             child.noticed = child.proc.pid
             child.exit_codes.append(code)
             what = f"{name} (pid {child.proc.pid}) exited with code {code}"
-            if self.args.respawn and child.respawns < MAX_RESPAWNS:
+            if self.args.respawn and child.respawns < self.args.max_respawns:
                 child.respawns += 1
                 spec = child.spec
                 if spec.module.endswith("learner_node"):
@@ -324,14 +331,17 @@ class Launcher:
                         continue
                     spec.params["max_trials"] = left
                     self.sim_trials, self.sim_done = left, False
-                self.say(f"{what}; respawning it ({child.respawns} of {MAX_RESPAWNS})")
+                self.say(f"{what}; respawning it ({child.respawns} of {self.args.max_respawns})")
                 self.start(spec)
                 continue
             self.failed = f"{what} before the run ended" + (f"; its log ends with:\n{self.log_tail(name)}" if self.log_tail(name) else "")
             return
 
-    def stop(self) -> None:
-        """SIGINT to every node; SIGTERM after SIGINT_GRACE; SIGKILL after SIGTERM_GRACE more."""
+    def stop(self, while_waiting=None) -> None:
+        """SIGINT to every node; SIGTERM after SIGINT_GRACE; SIGKILL after SIGTERM_GRACE more.
+
+        ``while_waiting()`` runs once the nodes have their SIGINT, while they shut down.
+        """
         self.stopping = True
         running = [c for c in self.children.values() if c.proc.poll() is None]
         for sig, grace in ((signal.SIGINT, SIGINT_GRACE), (signal.SIGTERM, SIGTERM_GRACE), (signal.SIGKILL, None)):
@@ -342,6 +352,8 @@ class Launcher:
                     pass
             if sig != signal.SIGINT:
                 self.say(f"sent {signal.Signals(sig).name} to " + ", ".join(c.spec.name for c in running))
+            elif while_waiting is not None:
+                while_waiting()
             deadline = time.monotonic() + (grace if grace is not None else 5.0)
             while running and time.monotonic() < deadline:
                 running = [c for c in running if c.proc.poll() is None]
@@ -493,13 +505,14 @@ class Launcher:
         signal.signal(signal.SIGINT, self.on_signal)
         signal.signal(signal.SIGTERM, self.on_signal)
         self.make_node()
+        load_plotting()
         self.commit = git_commit()
         self.wall_start = datetime.datetime.now(datetime.timezone.utc)
         code = 1
         try:
             code = self.play()
         finally:
-            self.stop()
+            self.stop(while_waiting=self.draw_learning_curve)
             if self.bar is not None:
                 self.bar.close()
                 self.bar = None
@@ -587,15 +600,20 @@ class Launcher:
         return 0
 
     # -------------------------------------------------------------- outputs
+    def draw_learning_curve(self) -> None:
+        if self.outcomes:
+            a = self.args
+            title = f"{a.algorithm}, seed {a.seed}, session {a.session}, {a.mode}: {len(self.outcomes)} trials"
+            self.curve = learning_curve_png(self.outcomes, title)
+
     def write_outputs(self) -> None:
         a = self.args
         played = len(self.outcomes)
         wall = getattr(self, "ended", time.monotonic()) - self.started
         atomic_write_text(self.out / "trials.csv", trials_csv(self.joined_rows()))
         files = {"trials": "trials.csv", "checkpoints": sorted(f"checkpoints/{p.name}" for p in (self.out / "checkpoints").glob("*.ckpt"))}
-        if played:
-            title = f"{a.algorithm}, seed {a.seed}, session {a.session}, {a.mode}: {played} trials"
-            atomic_write(self.out / "learning_curve.png", learning_curve_png(self.outcomes, title))
+        if self.curve is not None:
+            atomic_write(self.out / "learning_curve.png", self.curve)
             files["learning_curve"] = "learning_curve.png"
         counts = collections.Counter(outcome_name(o) for o in self.outcomes)
         run = {
@@ -657,6 +675,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--out", default="", help="output folder (default results/<algorithm>-seed<seed>)")
     parser.add_argument("--namespace", default="", help="run the whole graph under this extra namespace")
     parser.add_argument("--respawn", action="store_true", help="start a node that dies again instead of stopping")
+    parser.add_argument("--max-respawns", type=int, default=MAX_RESPAWNS, metavar="N",
+                        help=f"with --respawn: start each node again at most N times (default {MAX_RESPAWNS})")  # fmt: skip
     parser.add_argument("--checkpoint-every", type=int, default=0, help="learners save a checkpoint every K trials (0: at the end)")
     parser.add_argument("--case-file", default="", help="case file of the retrieval service (default: the installed one)")
     parser.add_argument("--sim-params", action="append", default=[], metavar="FILE", help="extra params file for the simulator")
@@ -667,6 +687,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if args.trials < 1:
         parser.error("--trials must be at least 1")
+    if args.max_respawns < 0:
+        parser.error(f"--max-respawns must be at least 0, got {args.max_respawns}")
     if args.quiet:
         args.no_progress = True
     return args

@@ -14,17 +14,30 @@ publishes the trial's statistics on its relative ``learning_stats`` topic
 
 * ``lockstep``: the command waits for the answer (the simulator waits for the
   command anyway), so a lockstep run is deterministic and equals the in-process
-  team. An answer missing after ``retry_period`` is asked for again; the service
+  team. An answer missing after ``retry_period`` is asked for again, with a
+  (throttled) warning that says whether the service is there at all; the service
   answers a repeated question with its first answer, so a lost request or answer
-  (or a service that appeared late) changes nothing.
-* ``realtime``: an answer later than ``retrieval_timeout`` means no case for that
-  decision (CB-HAQL: H = 0; CBR: the scripted default); the late answer is dropped
-  and counted in ``retrieval_timeouts``. The service has still moved the case on by
-  that action, so realtime runs are not reproducible (they are for watching).
+  (or a service that appeared late, or came back) changes nothing.
+* ``realtime``: an answer later than ``retrieval_timeout``, or a service that is
+  not there (then the robot decides at once), means no case for that decision
+  (CB-HAQL: H = 0, i.e. plain Q-learning; CBR: the scripted default), with a
+  throttled warning; the late answer is dropped. Both count in
+  ``retrieval_timeouts``. The first answer after such decisions is logged: cases
+  are used again. The service has still moved the case on by a dropped answer's
+  action, so realtime runs are not reproducible (they are for watching).
 
 A new trial counter is a new trial; a state of another trial while a decision is
 pending (its terminal state was never seen, e.g. the simulator restarted and its
-trial went back to 0) drops that decision without an update, with a warning.
+trial went back to 0) drops that decision without an update, with a warning. A
+terminal state of another trial than the current one is ignored: in lockstep the
+simulator sends the last trial's end again while it waits, for a learner restarted
+from a checkpoint made before that end (it makes the terminal update it missed).
+
+A command can be lost (published before the simulator's subscription matched this
+publisher, e.g. at start-up or after a restart; volatile QoS does not keep it). A
+state that still shows a decision this node answered, ``COMMAND_RESEND_PERIOD``
+after the answer was sent, makes it send the same command again; the simulator
+ignores a repeat it already has. Without this a lockstep graph would wait forever.
 
 Parameters: :class:`~cbharl_agents.agent.LearnerNodeSettings` (algorithm, seed,
 session, mode, retrieval_timeout, retry_period, checkpoint_dir, checkpoint_every,
@@ -32,6 +45,12 @@ resume) and :class:`~cbharl_agents.learner.LearnerConfig`. Checkpoints
 (:mod:`cbharl_agents.checkpoint`, ``<checkpoint_dir>/<robot>.ckpt``) are saved
 every ``checkpoint_every`` trials and at shutdown (``cbr`` learns nothing and saves
 none), and loaded at start with ``resume``; a bad one stops the node with one line.
+A temporary file left by a writer killed mid-save is removed at start.
+
+Every ``DIAGNOSTICS_PERIOD`` it publishes a status ``<node>: decisions`` on
+``/diagnostics``, for that period: decisions, the longest wait from a state to its
+command, decisions made without the service's answer, questions asked again; WARN
+when the service did not answer.
 """
 
 from __future__ import annotations
@@ -44,6 +63,7 @@ import time
 import rclpy
 from cbharl_msgs.msg import FieldState, LearningStats, RobotCommand
 from cbharl_msgs.srv import RetrieveCase
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.srv import GetParameters
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -62,6 +82,19 @@ from cbharl_sim.settings import SettingError
 from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
 
 WATCHDOG_PERIOD = 0.1  # [s] lockstep: how often an unanswered question is checked for retry_period
+COMMAND_RESEND_PERIOD = 0.5  # [s] an answered decision still shown this long after the send gets its command again
+WARNING_THROTTLE = 5.0  # [s] between two warnings about the retrieval service
+DIAGNOSTICS_PERIOD = 1.0  # [s]
+
+
+@dataclasses.dataclass
+class _Window:
+    """What the node reports on /diagnostics for the last DIAGNOSTICS_PERIOD."""
+
+    decisions: int = 0
+    longest_wait: float = 0.0  # [s] state received -> command sent, the longest of the window
+    without_case: int = 0  # realtime: decided without an answer of the service
+    retries: int = 0  # lockstep: questions asked again
 
 
 @dataclasses.dataclass
@@ -74,6 +107,7 @@ class _Question:
     request: RetrieveCase.Request
     received: float  # monotonic time the state arrived
     sent: float = 0.0  # monotonic time of the last send; 0: not sent yet (no service)
+    retry_at: float = 0.0  # lockstep: monotonic time of the next retry
     future: object = None
     timer: object = None  # realtime: the timeout timer
 
@@ -97,8 +131,13 @@ class LearnerNode(Node):
         self._ended = False  # the terminal update of self._trial is done
         self._answered: tuple[int, int] | None = None  # (trial, decision step) last commanded
         self._answered_action = -1
-        self._resent_restored = True  # nothing restored to re-send
+        self._answered_sent = 0.0  # monotonic time its command was last sent (0: not by this process)
         self._question: _Question | None = None
+        self._without_service = False  # realtime: decisions were made without an answer since the last answer
+        self._window = _Window()
+        if self._checkpoint_path is not None:
+            for stale in checkpoint.remove_stale_temporaries(self._checkpoint_path):
+                self.get_logger().warn(f"removed {stale}, left by a save that was interrupted")
         if st.resume:
             self._resume()
 
@@ -114,6 +153,8 @@ class LearnerNode(Node):
         parent = self.get_namespace().rstrip("/").rsplit("/", 1)[0]
         self._sim_params = self.create_client(GetParameters, f"{parent}/simulator/get_parameters")
         self._mode_checked = False
+        self._diag_pub = self.create_publisher(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
+        self.create_timer(DIAGNOSTICS_PERIOD, self._publish_diagnostics)
         self.get_logger().info(
             f"learner {self._name}: {st.algorithm}, {st.mode}, seed {st.seed}, session {st.session}"
             + (f", resumed after {self._agent.trials} trials" if st.resume else "")
@@ -135,10 +176,9 @@ class LearnerNode(Node):
         ckpt.restore(self._agent.learner)
         self._agent.trials = ckpt.trials
         answered = ckpt.extra.get("answered")
-        if answered is not None:
+        if answered is not None:  # sent before the restart: it may not have arrived, so the first sight re-sends it
             self._answered = (int(answered[0]), int(answered[1]))
             self._answered_action = int(ckpt.extra["answered_action"])
-            self._resent_restored = False
         if "trial" in ckpt.extra:
             self._trial = int(ckpt.extra["trial"])
             self._ended = bool(ckpt.extra["ended"])
@@ -169,6 +209,8 @@ class LearnerNode(Node):
         if not self._mode_checked:
             self._check_simulator_mode()
         trial = int(msg.trial)
+        if msg.done and trial != self._trial:
+            return  # the end of a trial this node is not in: a re-publication
         if trial != self._trial:
             self._new_trial(trial)
         r = self._robot
@@ -182,20 +224,18 @@ class LearnerNode(Node):
             return
         decision = (trial, int(msg.robots[r].decision_step))
         if decision == self._answered:
-            if not self._resent_restored:  # restored from a checkpoint: the command may not have arrived
-                self._resent_restored = True
-                self._publish(msg, self._answered_action)
+            if received - self._answered_sent >= COMMAND_RESEND_PERIOD:  # the simulator still waits: lost?
+                self._send_command(msg, self._answered_action)
             return
         if self._question is not None and self._question.decision == decision:
             return  # asked already; waiting for the answer
         if self._agent.needs_cases:
             # Ask first, then check and convert the state while the service works on it.
-            self._ask(msg, decision, received)
-            obs = self._observe(msg)
-            if obs is None:
-                self._drop_question()
-            elif self._question is not None:
-                self._question.obs = obs
+            q = self._ask(msg, decision, received)
+            if q is not None:
+                q.obs = self._observe(msg)
+                if q.obs is None:
+                    self._drop_question()
         else:
             obs = self._observe(msg)
             if obs is not None:
@@ -249,30 +289,45 @@ class LearnerNode(Node):
         action = self._agent.decide(obs, suggestion)
         self._answered = decision
         self._answered_action = action
-        self._resent_restored = True
-        self._publish(msg, action)
-        self._agent.stats.decision_seconds += time.monotonic() - received
+        self._send_command(msg, action)
+        wait = time.monotonic() - received
+        self._agent.stats.decision_seconds += wait
+        self._window.decisions += 1
+        self._window.longest_wait = max(self._window.longest_wait, wait)
 
-    def _publish(self, msg: FieldState, action: int) -> None:
+    def _send_command(self, msg: FieldState, action: int) -> None:
         self._command_pub.publish(RobotCommand(robot_id=self._robot, action=int(action), trial=msg.trial, step=msg.step))
+        self._answered_sent = time.monotonic()
 
-    def _ask(self, msg: FieldState, decision: tuple[int, int], received: float) -> None:
+    def _ask(self, msg: FieldState, decision: tuple[int, int], received: float) -> _Question | None:
+        """Ask the service about ``decision``; None if it was decided at once instead (realtime, no service)."""
         self._drop_question()
         q = _Question(decision, msg, None, RetrieveCase.Request(state=msg, robot_id=self._robot), received)
         self._question = q
         self._agent.stats.retrieval_requests += 1
-        if not self._lockstep:
-            q.timer = self.create_timer(self._settings.value.retrieval_timeout, self._on_timeout)
-        self._send(q)
+        q.retry_at = received + self._settings.value.retry_period
+        if self._send(q) or self._lockstep:
+            if not self._lockstep:
+                q.timer = self.create_timer(self._settings.value.retrieval_timeout, self._on_timeout)
+            return q
+        # Realtime and no service to ask: waiting for one would only keep the robot standing.
+        self._question = None
+        q.obs = self._observe(msg)
+        if q.obs is not None:
+            self._decide_without_case(q, "the service is not available")
+        return None
 
-    def _send(self, q: _Question) -> None:
+    def _send(self, q: _Question) -> bool:
+        """Send (again) the question; False if the service is not there (nothing sent)."""
         if not self._client.service_is_ready():
-            return  # lockstep: the watchdog sends it once the service is there; realtime: times out
+            return False
         if q.future is not None:
             self._client.remove_pending_request(q.future)
         q.sent = time.monotonic()
+        q.retry_at = q.sent + self._settings.value.retry_period
         q.future = self._client.call_async(q.request)
         q.future.add_done_callback(lambda future, q=q: self._on_answer(q, future))
+        return True
 
     def _on_answer(self, q: _Question, future) -> None:
         if q is not self._question or future is not q.future:
@@ -285,29 +340,47 @@ class LearnerNode(Node):
         stats.retrieval_seconds += time.monotonic() - q.sent
         stats.retrieval_answers += 1
         stats.cases_found += int(response.found)
+        if self._without_service:
+            self._without_service = False
+            self.get_logger().info(f"{graph.RETRIEVE_CASE} answers again: deciding with cases")
         self._decide(q.msg, q.obs, q.decision, int(response.action) if response.has_action else NO_SUGGESTION, q.received)
 
     def _on_timeout(self) -> None:
         q = self._question
         if q is None:
             return
-        self._agent.stats.retrieval_timeouts += 1
         self._drop_question()
+        self._decide_without_case(q, f"no answer within {self._settings.value.retrieval_timeout:g} s")
+
+    def _decide_without_case(self, q: _Question, why: str) -> None:
+        """Realtime: decide ``q`` with no suggestion (CB-HAQL: H = 0; CBR: the scripted default)."""
+        self._agent.stats.retrieval_timeouts += 1
+        self._window.without_case += 1
+        self._without_service = True
+        self.get_logger().warn(
+            f"{graph.RETRIEVE_CASE}: {why}: deciding without a case", throttle_duration_sec=WARNING_THROTTLE
+        )
         self._decide(q.msg, q.obs, q.decision, NO_SUGGESTION, q.received)
 
     def _watchdog(self) -> None:
+        """Lockstep: send a question the service was not there for, and ask again after ``retry_period``."""
         q = self._question
         if q is None:
             return
-        if q.sent == 0.0:
-            self._send(q)
-        elif time.monotonic() - q.sent >= self._settings.value.retry_period:
-            self._agent.stats.retrieval_retries += 1
-            self.get_logger().warn(
-                f"no answer from {graph.RETRIEVE_CASE} for trial {q.decision[0]} step {q.decision[1]} "
-                f"after {self._settings.value.retry_period:g} s: asking again", throttle_duration_sec=5.0,
-            )  # fmt: skip
-            self._send(q)
+        if q.sent == 0.0 and self._send(q):
+            return  # the service has appeared
+        if time.monotonic() < q.retry_at:
+            return
+        q.retry_at = time.monotonic() + self._settings.value.retry_period
+        self._agent.stats.retrieval_retries += 1
+        self._window.retries += 1
+        there = self._send(q)
+        self.get_logger().warn(
+            f"no answer from {graph.RETRIEVE_CASE} for trial {q.decision[0]} step {q.decision[1]} "
+            f"after {time.monotonic() - q.received:.1f} s: "
+            + ("asking again" if there else "the service is not available; waiting for it (the simulator waits too)"),
+            throttle_duration_sec=WARNING_THROTTLE,
+        )  # fmt: skip
 
     def _drop_question(self) -> None:
         q = self._question
@@ -318,6 +391,27 @@ class LearnerNode(Node):
             self.destroy_timer(q.timer)
         if q.future is not None and not q.future.done():
             self._client.remove_pending_request(q.future)
+
+    def _publish_diagnostics(self) -> None:
+        w, self._window = self._window, _Window()
+        problems = [f"{w.without_case} decisions without an answer of {graph.RETRIEVE_CASE}"] if w.without_case else []
+        problems += [f"asked {graph.RETRIEVE_CASE} again {w.retries} times"] if w.retries else []
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
+            name=f"{self.get_fully_qualified_name()}: decisions",
+            hardware_id="cbharl_learner",
+            message="; ".join(problems) or f"{w.decisions} decisions",
+            values=[
+                KeyValue(key="decisions", value=str(w.decisions)),
+                KeyValue(key="longest_decision_wait", value=f"{w.longest_wait:.6f}"),
+                KeyValue(key="decisions_without_case", value=str(w.without_case)),
+                KeyValue(key="retrieval_retries", value=str(w.retries)),
+                KeyValue(key="trials_learned", value=str(self._agent.trials)),
+            ],
+        )  # fmt: skip
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self._diag_pub.publish(array)
 
     # ------------------------------------------------------------ the simulator's mode
     def _check_simulator_mode(self) -> None:

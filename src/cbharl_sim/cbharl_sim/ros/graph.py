@@ -39,11 +39,24 @@ FIELD_STATE_QOS = QoSProfile(
 )
 
 #: A dropped command leaves its robot idle; at most a few are in flight per robot.
+#: (Keep last, not keep all, for publishers: a reliable keep-all writer whose reader
+#: stops acknowledging, e.g. a simulator SIGKILLed but not yet timed out by discovery,
+#: fills up after 5,000 messages and then fails to publish.)
 COMMAND_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
     history=HistoryPolicy.KEEP_LAST,
     depth=10,
+)
+
+#: The simulator's queue of incoming commands keeps all: a burst on a command topic
+#: (a misbehaving publisher) must not push a learner's command out of it before the
+#: simulator reads it; reliable flow control bounds the backlog instead (measured:
+#: 10,000 commands sent at once by a keep-all writer all arrive; into keep last 10, 2% did).
+COMMAND_QUEUE_QOS = QoSProfile(
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+    history=HistoryPolicy.KEEP_ALL,
 )
 
 #: Every trial counts in the learning curves; trials can end in fast bursts.

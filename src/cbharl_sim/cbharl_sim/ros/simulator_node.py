@@ -11,13 +11,29 @@ once by the same code path). Parameters: :class:`cbharl_sim.config.SimulatorSett
 and :class:`cbharl_sim.config.SimConfig`, with descriptions and ranges.
 
 Modes
-    ``realtime``: a wall timer ticks at ``rate_hz``; a robot that must decide
-    stands still until its command arrives. ``lockstep``: ticks run as fast as
+    ``realtime``: a wall timer ticks at ``rate_hz`` and never waits; a robot that
+    must decide stands still (no action) until its command arrives, so a dead
+    learner's robot stands still while the field plays on. ``lockstep``: ticks run as fast as
     possible until a robot must decide, then wait for its command for that
     (trial, step); the pending state is published again every
-    ``republish_period`` so a learner that (re)starts meanwhile receives it. With
+    ``republish_period``, after the last trial's terminal state, so a learner that
+    (re)starts meanwhile receives it, and can still end the trial its checkpoint
+    was made in (a trial's end waits for nobody). With
     the same seed and commands, lockstep gives exactly the core's trajectory.
     In lockstep ``/clock`` jumps from one published state to the next.
+
+Faults it reports on ``/diagnostics`` (``DIAGNOSTICS_PERIOD``), besides warning
+(throttled) in its log:
+
+* commands: every command received is accepted, ignored as a repeat (the same
+  action again for a decision already accepted: a learner re-sends a command it
+  fears was lost) or rejected with its reason, counted per kind;
+* a robot that must decide and has sent no command for ``COMMAND_TIMEOUT``
+  (its learner died or hangs): realtime plays on with the robot standing
+  still, lockstep waits; either way the status turns WARN naming the robot;
+* realtime tick timing: the interval between ticks, and how many came later
+  than ``LATE_TICK_FACTOR`` periods after the previous one (WARN above
+  ``LATE_TICK_SHARE`` of them).
 """
 
 from __future__ import annotations
@@ -52,6 +68,9 @@ from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, ROBOT_NAMES
 TICKS_PER_CALLBACK = 200
 HOUSEKEEPING_PERIOD = 0.05  # [s] lockstep: queued requests and re-publishing while waiting
 DIAGNOSTICS_PERIOD = 1.0  # [s]
+COMMAND_TIMEOUT = 0.5  # [s] wall clock: a deciding robot without a command this long is reported
+LATE_TICK_FACTOR = 2.0  # realtime: a tick more than this many periods after the previous one is late
+LATE_TICK_SHARE = 0.001  # realtime: more late ticks than this share of all turns the timing status WARN
 
 
 class SimulatorNode(Node):
@@ -72,7 +91,14 @@ class SimulatorNode(Node):
         self._trials_done = 0
         self._returns = np.zeros(N_ATTACKERS)
         self._last_publish = 0.0
+        self._last_end: FieldState | None = None  # the terminal state of the last trial that ended
         self._rejected: collections.Counter = collections.Counter()
+        self._commands = collections.Counter()  # received, accepted, repeated
+        self._waiting_since: list[float | None] = [None] * N_ATTACKERS  # monotonic time a robot began to wait
+        self._last_tick_call: float | None = None  # realtime: when the tick timer last fired
+        self._tick_intervals = 0
+        self._late_ticks = 0
+        self._longest_tick_interval = 0.0
 
         self._state_pub = self.create_publisher(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
         self._result_pub = self.create_publisher(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
@@ -84,7 +110,7 @@ class SimulatorNode(Node):
                 RobotCommand,
                 f"{ROBOT_NAMES[robot]}/{graph.COMMAND}",
                 functools.partial(self._on_command, robot),
-                graph.COMMAND_QOS,
+                graph.COMMAND_QUEUE_QOS,
             )
         self.create_service(ResetTrial, graph.RESET_TRIAL, self._on_reset)
         self.create_service(Trigger, graph.PAUSE, self._on_pause)
@@ -110,12 +136,14 @@ class SimulatorNode(Node):
             if timer is not None:
                 self.destroy_timer(timer)
         self._tick_timer = None if self._lockstep else self.create_timer(1.0 / st.rate_hz, self._pump)
+        self._last_tick_call = None  # a new period: timing starts again
         self._markers_timer = self.create_timer(1.0 / st.markers_hz, self._publish_markers) if st.markers_hz > 0 else None
 
     # ------------------------------------------------------------- inputs
     def _on_command(self, robot: int, msg: RobotCommand) -> None:
         s = self._batch.s
         name = ROBOT_NAMES[robot]
+        self._commands["received"] += 1
         if msg.robot_id != robot:
             return self._reject("robot_id", f"{name}/command carries robot_id {msg.robot_id}, expected {robot}")
         if msg.action >= N_ACTIONS:
@@ -130,8 +158,13 @@ class SimulatorNode(Node):
                 f"{name}: command for step {msg.step}, {name} waits since step {s.decision_step[0, robot]} (now {s.step[0]})",
             )
         if self._pending[robot] is not None:
-            return self._reject("duplicate", f"{name}: a command for this decision was already accepted")
+            if self._pending[robot] == msg.action:
+                self._commands["repeated"] += 1  # a re-sent command: already have it
+                return None
+            return self._reject("duplicate", f"{name}: another command for this decision was already accepted")
         self._pending[robot] = int(msg.action)
+        self._commands["accepted"] += 1
+        self._waiting_since[robot] = None
         if self._lockstep:
             self._wake.trigger()
 
@@ -170,6 +203,9 @@ class SimulatorNode(Node):
                     self._batch.reseed(0, value)
                 self._needs_reset = True
             elif kind == "pause":
+                if self._paused and not value:  # a wait starts again on resume: the pause was not the robots' fault
+                    now = time.monotonic()
+                    self._waiting_since = [None if since is None else now for since in self._waiting_since]
                 self._paused = value
             elif kind == "config":
                 self._batch.config = value
@@ -184,21 +220,50 @@ class SimulatorNode(Node):
 
     def _pump(self) -> None:
         """Apply queued requests, then tick: once (realtime) or until a robot must decide (lockstep)."""
+        if not self._lockstep:
+            self._time_tick()
         self._apply_requests()
         if self._paused or self._finished():
             return
         if not self._lockstep:
             self._tick()
+            self._report_waiting()
             return
         for _ in range(TICKS_PER_CALLBACK):
             if self._waiting():
                 if time.monotonic() - self._last_publish >= self._settings.value.republish_period:
+                    if self._last_end is not None:
+                        self._state_pub.publish(self._last_end)
                     self._publish_state()
+                self._report_waiting()
                 return
             self._tick()
             if self._paused or self._finished():
                 return
         self._wake.trigger()  # more to do: yield to other callbacks first
+
+    def _time_tick(self) -> None:
+        """Realtime: measure the interval since the tick timer last fired."""
+        now = time.monotonic()
+        if self._last_tick_call is not None:
+            interval = now - self._last_tick_call
+            self._tick_intervals += 1
+            self._late_ticks += int(interval > LATE_TICK_FACTOR / self._settings.value.rate_hz)
+            self._longest_tick_interval = max(self._longest_tick_interval, interval)
+        self._last_tick_call = now
+
+    def _waiting_seconds(self) -> list[float]:
+        """Per attacker: how long it has been deciding without a command (0: it is not)."""
+        now = time.monotonic()
+        if self._paused or self._finished():
+            return [0.0] * N_ATTACKERS
+        return [0.0 if since is None else now - since for since in self._waiting_since]
+
+    def _report_waiting(self) -> None:
+        late = [f"{ROBOT_NAMES[r]} ({w:.1f} s)" for r, w in enumerate(self._waiting_seconds()) if w > COMMAND_TIMEOUT]
+        if late:
+            consequence = "the simulator waits" if self._lockstep else "standing still meanwhile"
+            self.get_logger().warn(f"no command from {', '.join(late)}: {consequence}", throttle_duration_sec=5.0)
 
     def _finished(self) -> bool:
         limit = self._settings.value.max_trials
@@ -211,6 +276,7 @@ class SimulatorNode(Node):
             self._needs_reset = False
             self._pending = [None] * N_ATTACKERS
             self._returns[:] = 0.0
+            self._note_waiting()
             self._publish_state()
             return
         actions = np.full((1, N_ATTACKERS), -1, dtype=np.int64)
@@ -225,6 +291,7 @@ class SimulatorNode(Node):
         every_tick = not self._lockstep or self._settings.value.publish_every_tick
         if every_tick or ended or s.must_decide[0].any():
             self._publish_state()
+        self._note_waiting()
         if ended:
             self._result_pub.publish(
                 trial_result_msg(
@@ -234,6 +301,17 @@ class SimulatorNode(Node):
             self._trials_done += 1
             self._needs_reset = True
 
+    def _note_waiting(self) -> None:
+        """After a tick: start the wait of each robot that now must decide, end the others'."""
+        s = self._batch.s
+        now = time.monotonic()
+        for r in range(N_ATTACKERS):
+            waiting = bool(s.must_decide[0, r] and not s.done[0]) and self._pending[r] is None
+            if not waiting:
+                self._waiting_since[r] = None
+            elif self._waiting_since[r] is None:
+                self._waiting_since[r] = now
+
     # ------------------------------------------------------------- outputs
     def _stamp(self):
         return time_msg(self._ticks * self._batch.config.dt)
@@ -241,8 +319,11 @@ class SimulatorNode(Node):
     def _publish_state(self) -> None:
         stamp = self._stamp()
         self._clock_pub.publish(Clock(clock=stamp))
-        self._state_pub.publish(field_state_msg(self._batch.s, 0, self._batch.config.dt, stamp))
+        msg = field_state_msg(self._batch.s, 0, self._batch.config.dt, stamp)
+        self._state_pub.publish(msg)
         self._last_publish = time.monotonic()
+        if msg.done:
+            self._last_end = msg
 
     def _publish_markers(self) -> None:
         regions = self._batch.home_regions(self._batch.s.attack_direction[0])
@@ -251,20 +332,41 @@ class SimulatorNode(Node):
     def _publish_diagnostics(self) -> None:
         s = self._batch.s
         rejected = sum(self._rejected.values())
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK,
+        waiting = self._waiting_seconds()
+        silent = [ROBOT_NAMES[r] for r, w in enumerate(waiting) if w > COMMAND_TIMEOUT]
+        problems = ([f"{rejected} commands rejected"] if rejected else []) + [f"no command from {name}" for name in silent]
+        commands = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
             name=f"{self.get_name()}: commands",
             hardware_id="cbharl_simulator",
-            message=f"{rejected} commands rejected" if rejected else "no command rejected",
+            message="; ".join(problems) if problems else "no command rejected",
             values=[KeyValue(key=f"rejected_{kind}", value=str(n)) for kind, n in sorted(self._rejected.items())]
             + [
                 KeyValue(key="rejected_total", value=str(rejected)),
+                *(KeyValue(key=f"commands_{kind}", value=str(self._commands[kind])) for kind in ("received", "accepted", "repeated")),
+                *(KeyValue(key=f"waiting_{ROBOT_NAMES[r]}", value=f"{w:.3f}") for r, w in enumerate(waiting)),
                 KeyValue(key="ticks", value=str(self._ticks)),
                 KeyValue(key="trial", value=str(s.trial[0])),
                 KeyValue(key="paused", value=str(self._paused)),
             ],
         )
-        array = DiagnosticArray(status=[status])
+        statuses = [commands]
+        if not self._lockstep:
+            period = 1.0 / self._settings.value.rate_hz
+            late = self._late_ticks
+            statuses.append(DiagnosticStatus(
+                level=DiagnosticStatus.WARN if late > LATE_TICK_SHARE * self._tick_intervals else DiagnosticStatus.OK,
+                name=f"{self.get_name()}: tick timing",
+                hardware_id="cbharl_simulator",
+                message=f"{late} of {self._tick_intervals} ticks later than {LATE_TICK_FACTOR:g} periods",
+                values=[
+                    KeyValue(key="period", value=f"{period:.6f}"),
+                    KeyValue(key="tick_intervals", value=str(self._tick_intervals)),
+                    KeyValue(key="late_ticks", value=str(late)),
+                    KeyValue(key="longest_tick_interval", value=f"{self._longest_tick_interval:.6f}"),
+                ],
+            ))  # fmt: skip
+        array = DiagnosticArray(status=statuses)
         array.header.stamp = self._stamp()
         self._diag_pub.publish(array)
 

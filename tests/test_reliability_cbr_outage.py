@@ -1,0 +1,124 @@
+"""The retrieval service goes away and comes back: CB-HAQL learners decide without cases meanwhile, then with them again.
+
+* realtime: the service first hangs (SIGSTOP: still on the graph, never answers),
+  then stops (its process ends), then a new one starts. Meanwhile every decision is
+  made without a case (H = 0: plain Q-learning), none waits longer than
+  ``retrieval_timeout`` (as each learner measures it, from the state's arrival to its
+  command, and reports on /diagnostics; plus ``WAKE_UP_SLACK`` for its executor to
+  run the timeout's timer), the learners warn (throttled), and once the service is
+  back both use cases again.
+* lockstep: the service stops; the learners retry and say so, the simulator waits,
+  and the run goes on when a new service starts.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+from cbharl_msgs.msg import FieldState, LearningStats, TrialResult
+from diagnostic_msgs.msg import DiagnosticArray
+from rosprobe import RETRIEVAL, Probe, diagnostic_values, learner_argv, node_argv, simulator_argv, stop
+
+from cbharl_agents.agent import LearnerNodeSettings
+from cbharl_agents.ros.learner_node import WARNING_THROTTLE
+from cbharl_sim.ros import graph
+from cbharl_sim.vocabulary import ROBOT_NAMES
+
+SEED = 4
+RETRIEVAL_TIMEOUT = LearnerNodeSettings().retrieval_timeout  # [s] the learners' default, 0.05
+WAKE_UP_SLACK = 0.025  # [s] for a learner's executor to run the timeout's timer on a busy machine
+
+
+@pytest.fixture
+def probe():
+    p = Probe("cbr_outage_probe")
+    yield p
+    p.close()
+
+
+def learners(spawn, mode: str, *params: str) -> list:
+    return [spawn(*learner_argv(name, "algorithm:=cbhaql", f"mode:={mode}", f"seed:={SEED}", *params)) for name in ROBOT_NAMES[:2]]
+
+
+def record_stats(probe: Probe) -> list[list]:
+    """Each learner's LearningStats."""
+    return [probe.record(LearningStats, f"/{name}/{graph.LEARNING_STATS}", graph.LEARNING_STATS_QOS) for name in ROBOT_NAMES[:2]]
+
+
+def trials_after(stats: list, trial: int) -> list:
+    """Both robots' statistics of every trial after ``trial``, that both robots have finished."""
+    by_robot = [{m.trial: m for _, m in per_robot if m.trial > trial} for per_robot in stats]
+    return [(by_robot[0][t], by_robot[1][t]) for t in sorted(by_robot[0].keys() & by_robot[1].keys())]
+
+
+def test_realtime_learners_decide_without_cases_within_the_timeout_and_use_cases_when_the_service_is_back(spawn, probe):
+    spawn(*simulator_argv("mode:=realtime", "rate_hz:=200.0", "markers_hz:=0.0", f"seed:={SEED}"))
+    service = spawn(*node_argv(RETRIEVAL))
+    players = learners(spawn, "realtime")
+    states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
+    diagnostics = probe.record(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
+    stats = record_stats(probe)
+    probe.spin_until(lambda: states and any(m.cases_found for _, m in stats[0] + stats[1]), 40, "a trial that used cases")
+
+    # The service hangs, then goes away.
+    os.kill(service.pid, signal.SIGSTOP)
+    outage_started = time.monotonic()
+    hung_trial, outage_diagnostics = states[-1][1].trial, len(diagnostics)
+    probe.spin_until(lambda: trials_after(stats, hung_trial), 40, "a trial played while the service hangs")
+    os.kill(service.pid, signal.SIGCONT)
+    stop(service)
+    gone_trial = states[-1][1].trial
+    probe.spin_until(lambda: trials_after(stats, gone_trial), 40, "a trial played without the service")
+
+    without = trials_after(stats, hung_trial)  # every trial begun after the service hung and over before it came back
+    assert len(without) >= 2
+    for robot_stats in (m for pair in without for m in pair):
+        assert robot_stats.decisions > 0 and robot_stats.cases_found == 0 and robot_stats.heuristic_decisions == 0
+        # Each decision went without an answer (a question can also end with its trial, unanswered and undecided).
+        assert robot_stats.retrieval_timeouts == robot_stats.decisions <= robot_stats.retrieval_requests
+    # No decision waited longer than the timeout (each learner's longest wait of each second, as it reports it).
+    windows = [diagnostic_values(m, "learner: decisions") for _, m in diagnostics[outage_diagnostics:]]
+    windows = [w for w in windows if w and int(w["decisions"])]
+    assert sum(int(w["decisions_without_case"]) for w in windows) >= 10
+    longest = max(float(w["longest_decision_wait"]) for w in windows)
+    assert longest <= RETRIEVAL_TIMEOUT + WAKE_UP_SLACK, sorted(float(w["longest_decision_wait"]) for w in windows)[-5:]
+
+    spawn(*node_argv(RETRIEVAL))
+    outage = time.monotonic() - outage_started
+    back_trial = states[-1][1].trial
+    probe.spin_until(lambda: all(any(pair[r].cases_found for pair in trials_after(stats, back_trial)) for r in (0, 1)), 60,
+                     "both learners to use cases again")  # fmt: skip
+    for player in players:
+        output = stop(player)
+        warnings = output.count("deciding without a case")
+        assert 1 <= warnings <= 2 + outage / WARNING_THROTTLE, output[-2000:]  # throttled
+        assert "answers again: deciding with cases" in output
+
+
+def test_lockstep_learners_retry_and_say_so_while_the_service_is_down_and_go_on_when_it_is_back(spawn, probe):
+    spawn(*simulator_argv("mode:=lockstep", "republish_period:=0.2", f"seed:={SEED}"))
+    service = spawn(*node_argv(RETRIEVAL))
+    players = learners(spawn, "lockstep", "retry_period:=0.3")
+    results = probe.record(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
+    stats = record_stats(probe)
+    probe.spin_until(lambda: len(results) >= 3, 40, "three trials")
+
+    stop(service)
+    probe.spin_for(0.5)
+    stalled = len(results)
+    probe.spin_for(1.5)
+    assert len(results) == stalled  # the simulator waits for the learners, which wait for the service
+
+    spawn(*node_argv(RETRIEVAL))
+    probe.spin_until(lambda: len(results) >= stalled + 3, 40, "three more trials once the service is back")
+    outage_trial = results[stalled - 1][1].trial + 1  # the trial the outage happened in
+    probe.spin_until(lambda: trials_after(stats, outage_trial - 1), 10, "both learners' statistics of that trial")
+    spanning = trials_after(stats, outage_trial - 1)[0]
+    assert max(m.retrieval_retries for m in spanning) >= 1 and all(m.retrieval_timeouts == 0 for m in spanning)
+    probe.spin_until(lambda: any(m.cases_found for pair in trials_after(stats, outage_trial) for m in pair), 30,
+                     "a trial that used cases again")  # fmt: skip
+    outputs = [stop(player) for player in players]
+    assert any("the service is not available; waiting for it" in output for output in outputs), outputs
