@@ -22,7 +22,8 @@ STAMP_BUILD := $(WS)/install/.stamp-build
 BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -path '*/resource/*' \
 	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py \
-	src/cbharl_sim/cbharl_sim/config.py tools/gen_params_yaml.py
+	tools/gen_params_yaml.py src/cbharl_sim/cbharl_sim/settings.py src/cbharl_sim/cbharl_sim/config.py \
+	src/cbharl_cbr/cbharl_cbr/retrieval.py src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py
 
 .PHONY: all setup build test run clean bench-sim experiment
 

@@ -20,13 +20,44 @@ def test_params_files_are_current():
 
 
 def test_simulator_runs_from_the_installed_params_file(spawn):
-    installed = ros_env.install_dir() / "cbharl_sim" / "share" / "cbharl_sim" / "config" / "simulator.yaml"
-    assert installed.is_file()
+    installed = installed_params_file("cbharl_sim", "simulator.yaml")
     spawn(sys.executable, "-m", "cbharl_sim.ros.simulator_node", "--ros-args", "--params-file", str(installed),
           "-p", "kick_angle_noise:=0.2")  # fmt: skip
     probe = Probe()
     try:
         answer = probe.call(GetParameters, "/simulator/get_parameters", GetParameters.Request(names=["mode", "dt", "kick_angle_noise"]))
         assert [answer.values[0].string_value, answer.values[1].double_value, answer.values[2].double_value] == ["lockstep", 0.05, 0.2]
+    finally:
+        probe.close()
+
+
+def installed_params_file(package: str, name: str) -> pathlib.Path:
+    path = ros_env.install_dir() / package / "share" / package / "config" / name
+    assert path.is_file(), f"{path} is not installed"
+    return path
+
+
+def test_a_namespaced_learner_runs_from_the_installed_params_file(spawn):
+    spawn(sys.executable, "-m", "cbharl_agents.ros.learner_node", "--ros-args", "-r", "__ns:=/attacker1",
+          "--params-file", str(installed_params_file("cbharl_agents", "learner.yaml")), "-p", "algorithm:=haql")  # fmt: skip
+    probe = Probe()
+    try:
+        names = ["algorithm", "mode", "exploration", "checkpoint_dir"]
+        answer = probe.call(GetParameters, "/attacker1/learner/get_parameters", GetParameters.Request(names=names))
+        values = [answer.values[0].string_value, answer.values[1].string_value, answer.values[2].double_value,
+                  answer.values[3].string_value]  # fmt: skip
+        assert values == ["haql", "lockstep", 0.2, ""]
+    finally:
+        probe.close()
+
+
+def test_a_namespaced_retrieval_service_runs_from_the_installed_params_file(spawn):
+    spawn(sys.executable, "-m", "cbharl_cbr.ros.retrieval_node", "--ros-args", "-r", "__ns:=/team",
+          "--params-file", str(installed_params_file("cbharl_cbr", "retrieval.yaml")), "-p", "cost_threshold:=2.0")  # fmt: skip
+    probe = Probe()
+    try:
+        names = ["case_file", "similarity_threshold", "cost_threshold"]
+        answer = probe.call(GetParameters, "/team/retrieval/get_parameters", GetParameters.Request(names=names))
+        assert [answer.values[0].string_value, answer.values[1].double_value, answer.values[2].double_value] == ["", 1.0, 2.0]
     finally:
         probe.close()

@@ -12,8 +12,12 @@ import pathlib
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src" / "cbharl_sim"))
+for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+    sys.path.insert(0, str(REPO / "src" / package))
 
+from cbharl_agents.agent import LearnerNodeSettings  # noqa: E402
+from cbharl_agents.learner import LearnerConfig  # noqa: E402
+from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings  # noqa: E402
 from cbharl_sim.config import SimConfig, SimulatorSettings  # noqa: E402
 from cbharl_sim.settings import params_yaml  # noqa: E402
 
@@ -25,6 +29,12 @@ def params_files() -> dict[pathlib.Path, str]:
     return {
         REPO / "src" / "cbharl_sim" / "config" / "simulator.yaml": params_yaml(
             "simulator", [SimulatorSettings, SimConfig], HEADER
+        ),
+        REPO / "src" / "cbharl_cbr" / "config" / "retrieval.yaml": params_yaml(
+            "retrieval", [RetrievalNodeSettings, RetrievalConfig], HEADER
+        ),
+        REPO / "src" / "cbharl_agents" / "config" / "learner.yaml": params_yaml(
+            "learner", [LearnerNodeSettings, LearnerConfig], HEADER
         ),
     }
 
@@ -40,6 +50,7 @@ def main(argv: list[str] | None = None) -> int:
             return 1
         return 0
     for path in stale:
+        path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(params_files()[path])
     return 0
 

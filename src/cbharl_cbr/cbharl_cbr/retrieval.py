@@ -100,6 +100,13 @@ class RetrievalConfig:
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class RetrievalNodeSettings:
+    """Parameters of node ``retrieval`` besides the thresholds (:class:`RetrievalConfig`)."""
+
+    case_file: str = setting("", "Case file to load; empty: the installed one (casebase.default_case_file())", read_only=True)
+
+
 class Reason(enum.IntEnum):
     """Why no case was retrieved: the furthest stage any case reached (``FOUND`` if one passed)."""
 

@@ -11,6 +11,7 @@ Pure Python: no rclpy.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from typing import Any, Iterable, Mapping
 
@@ -139,18 +140,18 @@ def build(cls: type, values: Mapping[str, Any], where: str = "") -> Any:
 
 
 def params_yaml(node_name: str, classes: Iterable[type], header: str = "") -> str:
-    """A ROS params file for ``node_name`` holding every setting of ``classes`` at its default.
+    """A ROS params file for node ``node_name`` in any namespace holding every setting of ``classes`` at its default.
 
     Each value carries its description and allowed range as a comment, so the file
     documents the node; ``tools/gen_params_yaml.py`` writes the shipped files from
     this and a test keeps them current.
     """
     lines = [f"# {line}".rstrip() for line in header.splitlines()]
-    lines += [f"{node_name}:", "  ros__parameters:"]
+    lines += [f"/**/{node_name}:", "  ros__parameters:"]
     for cls in classes:
         lines.append(f"    # --- {cls.__name__} ---")
         for spec in describe(cls):
             value = spec.default
-            text = ("true" if value else "false") if spec.type is bool else repr(value) if spec.type is not str else value
+            text = ("true" if value else "false") if spec.type is bool else json.dumps(value) if spec.type is str else repr(value)
             lines.append(f"    {spec.name}: {text}  # {spec.description}; {spec.allowed()}")
     return "\n".join(lines) + "\n"

@@ -34,7 +34,6 @@ A case file that does not load stops the node at start with one line.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 
 import numpy as np
@@ -46,21 +45,14 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from cbharl_cbr import casebase
-from cbharl_cbr.retrieval import RetrievalConfig, Retriever
+from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings, Retriever
 from cbharl_cbr.tracker import NO_SUGGESTION, TeamCaseTracker
 from cbharl_sim import ros_env
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
 from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
-from cbharl_sim.settings import SettingError, setting
+from cbharl_sim.settings import SettingError
 from cbharl_sim.vocabulary import ACTION_NONE, N_ATTACKERS, ROBOT_NAMES
-
-
-@dataclasses.dataclass(frozen=True)
-class RetrievalNodeSettings:
-    """Parameters of node ``retrieval`` besides the thresholds (:class:`RetrievalConfig`)."""
-
-    case_file: str = setting("", "Case file to load; empty: the installed one (casebase.default_case_file())", read_only=True)
 
 
 class CaseBaseError(RuntimeError):
