@@ -40,7 +40,6 @@ import faulthandler
 import functools
 import json
 import os
-import re
 import signal
 import subprocess
 import sys
@@ -54,6 +53,7 @@ from std_srvs.srv import Trigger
 from rosprobe import Probe, UdpCapture, alive, dds_ports, environ_of, spin_all, udp_ports_of
 
 from cbharl_agents import checkpoint, teams
+from cbharl_agents.ros.launch import started_pids
 from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.casebase import load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
@@ -116,12 +116,7 @@ class Run:
 
     def pids(self) -> dict[str, list[int]]:
         """Every node process the launcher reported starting, by node name."""
-        found: dict[str, list[int]] = {}
-        for line in list(self.lines):
-            match = re.search(r"started (\S+) \(pid (\d+)\)", line)
-            if match:
-                found.setdefault(match.group(1), []).append(int(match.group(2)))
-        return found
+        return started_pids(list(self.lines))
 
     @property
     def output(self) -> str:

@@ -26,13 +26,14 @@ import argparse
 import json
 import os
 import pathlib
-import re
 import secrets
 import signal
 import subprocess
 import sys
 import threading
 import time
+
+from cbharl_agents.ros.launch import started_pids
 
 SAMPLE_PERIOD = 5.0  # [s]
 WARM_UP = 60.0  # [s] RSS growth is counted from here
@@ -56,12 +57,7 @@ class Launcher:
         self._reader.start()
 
     def pids(self) -> dict[str, list[int]]:
-        found: dict[str, list[int]] = {}
-        for line in list(self.lines):
-            match = re.search(r"started (\S+) \(pid (\d+)\)", line)
-            if match:
-                found.setdefault(match.group(1), []).append(int(match.group(2)))
-        return found
+        return started_pids(list(self.lines))
 
     def interrupt(self) -> int:
         """Ctrl-C; its exit code."""

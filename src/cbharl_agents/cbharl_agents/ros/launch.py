@@ -45,6 +45,7 @@ import io
 import json
 import os
 import pathlib
+import re
 import signal
 import subprocess
 import sys
@@ -67,6 +68,17 @@ SIGTERM_GRACE = 5.0  # [s] after SIGTERM, then SIGKILL
 START_TIMEOUT = 60.0  # [s] for the simulator and the service to appear
 STATS_TIMEOUT = 10.0  # [s] after the last trial result, for the learners' last statistics
 MAX_RESPAWNS = 5  # per node, unless --max-respawns
+STARTED_LINE = "started {name} (pid {pid})"  # said at each start of a node; read back by started_pids
+
+
+def started_pids(lines) -> dict[str, list[int]]:
+    """Every node process a launcher's output says it started, by node name, in order."""
+    found: dict[str, list[int]] = {}
+    for line in lines:
+        match = re.search(r"started (\S+) \(pid (\d+)\)", line)
+        if match:
+            found.setdefault(match.group(1), []).append(int(match.group(2)))
+    return found
 DISCOVERY_SETTLE = 0.5  # [s] realtime: the simulator stays paused this long after it is seen
 REPUBLISH_PERIOD = 0.2  # [s] lockstep: a learner that starts late gets the pending state this soon
 OUTCOMES = (Outcome.GOAL, Outcome.CLOSE, Outcome.BLOCK, Outcome.OUT, Outcome.TIMEOUT)
@@ -292,7 +304,7 @@ class Launcher:
             child = self.children[spec.name] = Child(spec, argv, proc)
         else:
             child.argv, child.proc = argv, proc
-        self.say(f"started {spec.name} (pid {proc.pid})")
+        self.say(STARTED_LINE.format(name=spec.name, pid=proc.pid))
         return child
 
     def say(self, text: str) -> None:
