@@ -74,12 +74,26 @@ class Probe:
         while time.monotonic() < deadline:
             self.executor.spin_once(timeout_sec=0.02)
 
-    def call(self, srv_type, name: str, request, timeout: float = 10.0):
+    def call(self, srv_type, name: str, request, timeout: float = 10.0, resend_every: float | None = None):
+        """Call service ``name``; its answer within ``timeout``.
+
+        ``resend_every``: for a read-only service, ask again after this long without an
+        answer (Fast DDS may drop the answer to a call made just after discovery, before
+        the server's reply writer has matched the client).
+        """
         client = self.node.create_client(srv_type, name)
         if not client.wait_for_service(timeout_sec=timeout):
             raise AssertionError(f"service {name} did not appear within {timeout:g} s")
+        deadline = time.monotonic() + timeout
         future = client.call_async(request)
-        self.spin_until(future.done, timeout, f"the answer of {name}")
+        while resend_every is not None and not future.done() and time.monotonic() + resend_every < deadline:
+            sent = time.monotonic()
+            while not future.done() and time.monotonic() - sent < resend_every:
+                self.executor.spin_once(timeout_sec=0.02)
+            if not future.done():
+                client.remove_pending_request(future)
+                future = client.call_async(request)
+        self.spin_until(future.done, max(deadline - time.monotonic(), 0.0), f"the answer of {name}")
         return future.result()
 
     def set_parameter(self, node: str, name: str, value):
@@ -88,7 +102,7 @@ class Probe:
         return self.call(SetParameters, f"{node}/set_parameters", request).results[0]
 
     def get_parameter(self, node: str, name: str):
-        answer = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name]))
+        answer = self.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=[name]), resend_every=2.0)
         return parameter_value_to_python(answer.values[0])
 
     def close(self) -> None:

@@ -25,7 +25,8 @@ def test_simulator_runs_from_the_installed_params_file(spawn):
           "-p", "kick_angle_noise:=0.2")  # fmt: skip
     probe = Probe()
     try:
-        answer = probe.call(GetParameters, "/simulator/get_parameters", GetParameters.Request(names=["mode", "dt", "kick_angle_noise"]))
+        answer = probe.call(GetParameters, "/simulator/get_parameters", GetParameters.Request(names=["mode", "dt", "kick_angle_noise"]),
+                            resend_every=2.0)
         assert [answer.values[0].string_value, answer.values[1].double_value, answer.values[2].double_value] == ["lockstep", 0.05, 0.2]
     finally:
         probe.close()
@@ -43,7 +44,7 @@ def test_a_namespaced_learner_runs_from_the_installed_params_file(spawn):
     probe = Probe()
     try:
         names = ["algorithm", "mode", "exploration", "checkpoint_dir"]
-        answer = probe.call(GetParameters, "/attacker1/learner/get_parameters", GetParameters.Request(names=names))
+        answer = probe.call(GetParameters, "/attacker1/learner/get_parameters", GetParameters.Request(names=names), resend_every=2.0)
         values = [answer.values[0].string_value, answer.values[1].string_value, answer.values[2].double_value,
                   answer.values[3].string_value]  # fmt: skip
         assert values == ["haql", "lockstep", 0.2, ""]
@@ -57,7 +58,7 @@ def test_a_namespaced_retrieval_service_runs_from_the_installed_params_file(spaw
     probe = Probe()
     try:
         names = ["case_file", "similarity_threshold", "cost_threshold"]
-        answer = probe.call(GetParameters, "/team/retrieval/get_parameters", GetParameters.Request(names=names))
+        answer = probe.call(GetParameters, "/team/retrieval/get_parameters", GetParameters.Request(names=names), resend_every=2.0)
         assert [answer.values[0].string_value, answer.values[1].double_value, answer.values[2].double_value] == ["", 1.0, 2.0]
     finally:
         probe.close()
