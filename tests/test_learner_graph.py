@@ -62,7 +62,7 @@ from cbharl_sim.ros import graph
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import Outcome
 
-pytestmark = pytest.mark.timeout(240)
+pytestmark = pytest.mark.timeout(420)
 
 SEED = 3
 EQ_TRIALS = 50
@@ -74,9 +74,10 @@ KILL_ROUNDS = 3  # each kills both learners
 TRIALS_BETWEEN_KILLS = 2  # the respawned learners must have played (and saved) before the next round
 SIM_RESTART_TRIALS = 30
 SIM_KILL_AFTER = 10
-# [s] for all runs together (two cores, nine graphs; 70-90 s usually): well inside the
+# [s] for all runs together (two cores, nine graphs: 70-90 s with warm caches; in a fresh
+# clone, where 36 node processes start at once, more than 170 s was seen): well inside the
 # module's timeout, so that a hang fails with what each launcher was doing.
-DEADLINE = 170.0
+DEADLINE = 360.0
 CLOSE_TIMEOUT = 30.0  # [s] for the test's own ROS nodes to close (see Fast-DDS#6502 above) before the run is ended
 SHARED_DOMAIN = int(os.environ["ROS_DOMAIN_ID"])
 

@@ -20,9 +20,11 @@ from rosprobe import Probe, diagnostic_values, learner_argv, simulator_argv
 
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
+from cbharl_sim.config import SimulatorSettings
 from cbharl_sim.ros import graph
-from cbharl_sim.ros.simulator_node import COMMAND_TIMEOUT
 from cbharl_sim.vocabulary import ACTION_NONE
+
+COMMAND_TIMEOUT = SimulatorSettings().command_timeout  # the simulator's default
 
 SEED = 4
 

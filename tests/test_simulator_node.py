@@ -16,12 +16,13 @@ from visualization_msgs.msg import MarkerArray
 from rosprobe import Probe, diagnostic_values, simulator_argv
 from std_srvs.srv import Trigger
 
-from cbharl_sim.config import SimConfig
+from cbharl_sim.config import SimConfig, SimulatorSettings
 from cbharl_sim.ros import graph
-from cbharl_sim.ros.simulator_node import COMMAND_TIMEOUT
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import ACTION_NONE, ROBOT_NAMES, Action
+
+COMMAND_TIMEOUT = SimulatorSettings().command_timeout  # the simulator's default
 
 
 @pytest.fixture

@@ -62,6 +62,10 @@ class LearnerNodeSettings:
     retry_period: float = setting(
         1.0, "lockstep only: ask /retrieve_case the same question again after this long without an answer [s]", low=0.05, high=60.0
     )
+    command_resend_period: float = setting(
+        0.5, "Send a command again if the simulator still shows its decision this long after the send (a lost command) [s]",
+        low=0.05, high=60.0,
+    )
     checkpoint_dir: str = setting("", "Folder of this robot's checkpoint <robot>.ckpt; empty: no checkpoints", read_only=True)
     checkpoint_every: int = setting(
         0, "Save a checkpoint every this many finished trials (0: only at shutdown)", low=0, high=10_000_000

@@ -9,6 +9,7 @@
     mode: "lockstep"  # Must equal the simulator's. lockstep: hold each command until the retrieval service answers (deterministic); realtime: a late answer means no case for that decision (retrieval_timeout); one of 'realtime', 'lockstep'
     retrieval_timeout: 0.05  # realtime only: decide without a case if /retrieve_case has not answered after this long [s]; a number >= 0.001 and <= 10
     retry_period: 1.0  # lockstep only: ask /retrieve_case the same question again after this long without an answer [s]; a number >= 0.05 and <= 60
+    command_resend_period: 0.5  # Send a command again if the simulator still shows its decision this long after the send (a lost command) [s]; a number >= 0.05 and <= 60
     checkpoint_dir: ""  # Folder of this robot's checkpoint <robot>.ckpt; empty: no checkpoints; a string
     checkpoint_every: 0  # Save a checkpoint every this many finished trials (0: only at shutdown); an integer >= 0 and <= 10000000
     resume: false  # Load <checkpoint_dir>/<robot>.ckpt at start (refused if corrupt or made for another run); true or false

@@ -151,5 +151,9 @@ class SimulatorSettings:
     republish_period: float = setting(
         1.0, "lockstep: while waiting for commands, publish the pending state again this often [s]", low=0.05, high=60.0
     )
+    command_timeout: float = setting(
+        0.5, "Wall-clock time a deciding robot may go without a command before it is reported on /diagnostics "
+        "and in the log (realtime: it stands still meanwhile; lockstep: the simulator waits) [s]", low=0.05, high=60.0,
+    )
     markers_hz: float = setting(5.0, "Rate of /field_markers for RViz, in wall-clock time; 0 turns them off", low=0.0, high=30.0)
     max_trials: int = setting(0, "Stop ticking after this many trials (0: never)", low=0, high=10_000_000)

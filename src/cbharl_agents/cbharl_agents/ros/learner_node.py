@@ -35,7 +35,7 @@ from a checkpoint made before that end (it makes the terminal update it missed).
 
 A command can be lost (published before the simulator's subscription matched this
 publisher, e.g. at start-up or after a restart; volatile QoS does not keep it). A
-state that still shows a decision this node answered, ``COMMAND_RESEND_PERIOD``
+state that still shows a decision this node answered, ``command_resend_period``
 after the answer was sent, makes it send the same command again; the simulator
 ignores a repeat it already has. Without this a lockstep graph would wait forever.
 
@@ -82,7 +82,6 @@ from cbharl_sim.settings import SettingError
 from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
 
 WATCHDOG_PERIOD = 0.1  # [s] lockstep: how often an unanswered question is checked for retry_period
-COMMAND_RESEND_PERIOD = 0.5  # [s] an answered decision still shown this long after the send gets its command again
 WARNING_THROTTLE = 5.0  # [s] between two warnings about the retrieval service
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 
@@ -224,7 +223,7 @@ class LearnerNode(Node):
             return
         decision = (trial, int(msg.robots[r].decision_step))
         if decision == self._answered:
-            if received - self._answered_sent >= COMMAND_RESEND_PERIOD:  # the simulator still waits: lost?
+            if received - self._answered_sent >= self._settings.value.command_resend_period:  # still waiting: lost?
                 self._send_command(msg, self._answered_action)
             return
         if self._question is not None and self._question.decision == decision:

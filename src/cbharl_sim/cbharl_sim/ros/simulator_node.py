@@ -28,7 +28,7 @@ Faults it reports on ``/diagnostics`` (``DIAGNOSTICS_PERIOD``), besides warning
 * commands: every command received is accepted, ignored as a repeat (the same
   action again for a decision already accepted: a learner re-sends a command it
   fears was lost) or rejected with its reason, counted per kind;
-* a robot that must decide and has sent no command for ``COMMAND_TIMEOUT``
+* a robot that must decide and has sent no command for ``command_timeout``
   (its learner died or hangs): realtime plays on with the robot standing
   still, lockstep waits; either way the status turns WARN naming the robot;
 * realtime tick timing: the interval between ticks, and how many came later
@@ -68,7 +68,6 @@ from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, ROBOT_NAMES
 TICKS_PER_CALLBACK = 200
 HOUSEKEEPING_PERIOD = 0.05  # [s] lockstep: queued requests and re-publishing while waiting
 DIAGNOSTICS_PERIOD = 1.0  # [s]
-COMMAND_TIMEOUT = 0.5  # [s] wall clock: a deciding robot without a command this long is reported
 LATE_TICK_FACTOR = 2.0  # realtime: a tick more than this many periods after the previous one is late
 LATE_TICK_SHARE = 0.001  # realtime: more late ticks than this share of all turns the timing status WARN
 
@@ -260,7 +259,8 @@ class SimulatorNode(Node):
         return [0.0 if since is None else now - since for since in self._waiting_since]
 
     def _report_waiting(self) -> None:
-        late = [f"{ROBOT_NAMES[r]} ({w:.1f} s)" for r, w in enumerate(self._waiting_seconds()) if w > COMMAND_TIMEOUT]
+        late = [f"{ROBOT_NAMES[r]} ({w:.1f} s)" for r, w in enumerate(self._waiting_seconds())
+                if w > self._settings.value.command_timeout]
         if late:
             consequence = "the simulator waits" if self._lockstep else "standing still meanwhile"
             self.get_logger().warn(f"no command from {', '.join(late)}: {consequence}", throttle_duration_sec=5.0)
@@ -333,7 +333,7 @@ class SimulatorNode(Node):
         s = self._batch.s
         rejected = sum(self._rejected.values())
         waiting = self._waiting_seconds()
-        silent = [ROBOT_NAMES[r] for r, w in enumerate(waiting) if w > COMMAND_TIMEOUT]
+        silent = [ROBOT_NAMES[r] for r, w in enumerate(waiting) if w > self._settings.value.command_timeout]
         problems = ([f"{rejected} commands rejected"] if rejected else []) + [f"no command from {name}" for name in silent]
         commands = DiagnosticStatus(
             level=DiagnosticStatus.WARN if problems else DiagnosticStatus.OK,
