@@ -16,14 +16,18 @@ STAMP_REQUIREMENTS := $(VENV)/.stamp-requirements
 STAMP_CMAKE_FIX := $(VENV)/.stamp-wheel-cmake-fix
 # Inside install/ so that deleting the install tree triggers a rebuild.
 STAMP_BUILD := $(WS)/install/.stamp-build
+STAMP_GENERATED := $(VENV)/.stamp-generated-files-current
 
 # What colcon needs to redo. Python modules are not listed: with --symlink-install
-# the package directories are symlinked, so edits and new modules need no rebuild.
+# the package directories (and the config files) are symlinked, so edits need no rebuild.
 BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name setup.cfg \
 	-o -name CMakeLists.txt -o -name '*.msg' -o -name '*.srv' -o -path '*/resource/*' \
-	-o -path '*/config/*' \) -type f) src/cbharl_sim/cbharl_sim/vocabulary.py tools/gen_msg_constants.py \
-	tools/gen_params_yaml.py src/cbharl_sim/cbharl_sim/settings.py src/cbharl_sim/cbharl_sim/config.py \
-	src/cbharl_cbr/cbharl_cbr/retrieval.py src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py
+	-o -path '*/config/*' \) -type f)
+# What the generated files (the .msg constant blocks, the params files) are made from: an edit
+# of one re-runs the checks that they are current, not colcon.
+GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py src/cbharl_sim/cbharl_sim/vocabulary.py \
+	src/cbharl_sim/cbharl_sim/settings.py src/cbharl_sim/cbharl_sim/config.py src/cbharl_cbr/cbharl_cbr/retrieval.py \
+	src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py
 
 .PHONY: all setup build test run clean bench-sim experiment soak
 
@@ -44,19 +48,23 @@ $(STAMP_CMAKE_FIX): $(STAMP_REQUIREMENTS) tools/fix_wheel_cmake.py
 	$(PY) tools/fix_wheel_cmake.py
 	touch $@
 
-define colcon_build
+$(STAMP_GENERATED): $(STAMP_REQUIREMENTS) $(GENERATOR_INPUTS) $(BUILD_INPUTS)
 	$(PY) tools/gen_msg_constants.py --check
 	$(PY) tools/gen_params_yaml.py --check
+	touch $@
+
+define colcon_build
 	cd $(WS) && env CMAKE_PREFIX_PATH=$(VENV) AMENT_PREFIX_PATH=$(VENV) PATH="$(VENV)/bin:$$PATH" \
 		$(VENV)/bin/colcon build --symlink-install --cmake-args -DPython3_EXECUTABLE=$(PY)
 	touch $(STAMP_BUILD)
 endef
 
-$(STAMP_BUILD): $(STAMP_CMAKE_FIX) $(BUILD_INPUTS)
+# Order-only: the checks come first, but passing them is no reason to rebuild.
+$(STAMP_BUILD): $(STAMP_CMAKE_FIX) $(BUILD_INPUTS) | $(STAMP_GENERATED)
 	$(colcon_build)
 
 # Always runs colcon, which takes ~5 s even with nothing to do (so `setup` skips it then).
-build: $(STAMP_CMAKE_FIX)
+build: $(STAMP_CMAKE_FIX) | $(STAMP_GENERATED)
 	$(colcon_build)
 
 test: setup
