@@ -106,24 +106,18 @@ def bare_round_trips(node, n: int) -> np.ndarray:
 
 def pong() -> None:
     """The echo process."""
-    from cbharl_sim import ros_env
-
-    ros_env.apply_defaults(os.environ)
     import rclpy
-    from rclpy.executors import ExternalShutdownException
     from std_msgs.msg import Float64
 
-    rclpy.init()
-    node = rclpy.create_node("bench_pong")
-    pub = node.create_publisher(Float64, PONG, _qos())
-    node.create_subscription(Float64, PING, pub.publish, _qos())
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    from cbharl_sim.ros.run import run_node
+
+    def make_node():
+        node = rclpy.create_node("bench_pong")
+        pub = node.create_publisher(Float64, PONG, _qos())
+        node.create_subscription(Float64, PING, pub.publish, _qos())
+        return node
+
+    run_node("bench_pong", make_node)
 
 
 def summary(seconds: np.ndarray) -> str:

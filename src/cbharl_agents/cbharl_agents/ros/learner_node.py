@@ -56,16 +56,13 @@ when the service did not answer.
 from __future__ import annotations
 
 import dataclasses
-import os
 import pathlib
 import time
 
-import rclpy
 from cbharl_msgs.msg import FieldState, LearningStats, RobotCommand
 from cbharl_msgs.srv import RetrieveCase
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.srv import GetParameters
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from cbharl_agents import checkpoint
@@ -73,12 +70,11 @@ from cbharl_agents.agent import LearnerNodeSettings, RobotAgent
 from cbharl_agents.checkpoint import CheckpointError
 from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.tracker import NO_SUGGESTION
-from cbharl_sim import ros_env
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
-from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
+from cbharl_sim.ros.params import ParameterBinding
+from cbharl_sim.ros.run import run_node
 from cbharl_sim.ros.scripted_attacker_node import robot_index
-from cbharl_sim.settings import SettingError
 from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
 
 WATCHDOG_PERIOD = 0.1  # [s] lockstep: how often an unanswered question is checked for retry_period
@@ -434,26 +430,9 @@ class LearnerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    ros_env.apply_defaults(os.environ)
-    rclpy.init(args=args)
-    try:
-        node = LearnerNode()
-    except SettingError as err:
-        rclpy.try_shutdown()
-        exit_on_setting_error("learner", err)
-    except (ValueError, CheckpointError) as err:  # no attacker namespace; a bad checkpoint
-        rclpy.try_shutdown()
-        raise SystemExit(f"learner: {err}") from None
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        try:
-            node.save_checkpoint()
-        finally:
-            node.destroy_node()
-            rclpy.try_shutdown()
+    # ValueError: no attacker namespace; CheckpointError: a checkpoint that does not load.
+    run_node("learner", LearnerNode, args, refusal_errors=(ValueError, CheckpointError),
+             before_destroy=LearnerNode.save_checkpoint)  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -34,23 +34,19 @@ A case file that does not load stops the node at start with one line.
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
-import rclpy
 from cbharl_msgs.msg import ActionSequence
 from cbharl_msgs.srv import RetrieveCase
 from geometry_msgs.msg import Point
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
 from cbharl_cbr import casebase
 from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings, Retriever
 from cbharl_cbr.tracker import NO_SUGGESTION, TeamCaseTracker
-from cbharl_sim import ros_env
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
-from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
+from cbharl_sim.ros.params import ParameterBinding
+from cbharl_sim.ros.run import run_node
 from cbharl_sim.settings import SettingError
 from cbharl_sim.vocabulary import ACTION_NONE, N_ATTACKERS, ROBOT_NAMES
 
@@ -139,23 +135,7 @@ class RetrievalNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    ros_env.apply_defaults(os.environ)
-    rclpy.init(args=args)
-    try:
-        node = RetrievalNode()
-    except SettingError as err:
-        rclpy.try_shutdown()
-        exit_on_setting_error("retrieval", err)
-    except CaseBaseError as err:
-        rclpy.try_shutdown()
-        exit_on_setting_error("retrieval", err)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("retrieval", RetrievalNode, args, bad_start_errors=(SettingError, CaseBaseError))
 
 
 if __name__ == "__main__":

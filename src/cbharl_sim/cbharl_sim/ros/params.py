@@ -95,7 +95,10 @@ class ParameterBinding(Generic[T]):
             self._on_change(self.value)
 
 
-def exit_on_setting_error(program: str, err: SettingError) -> NoReturn:
-    """Stop a node whose start-up parameters are bad: one line on stderr, exit code 2."""
+def exit_on_setting_error(program: str, err: Exception) -> NoReturn:
+    """Stop a node whose start-up parameters (or its start-up input, e.g. a case file) are bad.
+
+    One line on stderr, exit code 2.
+    """
     print(f"{program}: {err}", file=sys.stderr)
     raise SystemExit(2)

@@ -8,16 +8,12 @@ topic, answering the (trial, step) of that state.
 
 from __future__ import annotations
 
-import os
-
-import rclpy
 from cbharl_msgs.msg import FieldState, RobotCommand
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from cbharl_sim import ros_env
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
+from cbharl_sim.ros.run import run_node
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES
 
@@ -57,20 +53,7 @@ class ScriptedAttackerNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    ros_env.apply_defaults(os.environ)
-    rclpy.init(args=args)
-    try:
-        node = ScriptedAttackerNode()
-    except ValueError as err:
-        rclpy.try_shutdown()
-        raise SystemExit(f"scripted_attacker: {err}") from None
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("scripted_attacker", ScriptedAttackerNode, args, bad_start_errors=(), refusal_errors=(ValueError,))
 
 
 if __name__ == "__main__":

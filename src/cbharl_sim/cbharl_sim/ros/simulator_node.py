@@ -40,27 +40,23 @@ from __future__ import annotations
 
 import collections
 import functools
-import os
 import time
 
 import numpy as np
-import rclpy
 from cbharl_msgs.msg import FieldState, RobotCommand, TrialResult
 from cbharl_msgs.srv import ResetTrial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
-from cbharl_sim import ros_env
 from cbharl_sim.config import SimConfig, SimulatorSettings
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import field_state_msg, time_msg, trial_result_msg
 from cbharl_sim.ros.markers import marker_array
-from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
-from cbharl_sim.settings import SettingError
+from cbharl_sim.ros.params import ParameterBinding
+from cbharl_sim.ros.run import run_node
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, ROBOT_NAMES
 
@@ -372,20 +368,7 @@ class SimulatorNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    ros_env.apply_defaults(os.environ)
-    rclpy.init(args=args)
-    try:
-        node = SimulatorNode()
-    except SettingError as err:
-        rclpy.try_shutdown()
-        exit_on_setting_error("simulator", err)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("simulator", SimulatorNode, args)
 
 
 if __name__ == "__main__":
