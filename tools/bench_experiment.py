@@ -73,8 +73,10 @@ ENTRY_POINTS = (
 
 def profile(sessions: int, trials: int) -> None:
     config = ex.ExperimentConfig(sessions=sessions, trials=trials, evaluation_trials=max(1, trials // 10))
-    ex.run_learning(dataclasses.replace(config, sessions=2, trials=2, evaluation_trials=1), [0, 1])  # load compiled code
-    for algorithms in (("q", "haql"), ("cbhaql",)):
+    groups = (("q", "haql"), ("cbhaql",))  # one case base per batch: the wrong one's job costs what cbhaql's does
+    for algorithms in groups:  # load the compiled code
+        ex.run_learning(dataclasses.replace(config, sessions=2, trials=2, evaluation_trials=1), [0, 1], algorithms)
+    for algorithms in groups:
         pr = cProfile.Profile()
         start = time.perf_counter()
         pr.enable()
