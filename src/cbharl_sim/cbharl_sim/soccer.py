@@ -387,16 +387,17 @@ class SoccerBatch:
         validate(config, "simulator config: ")
         self._config = config
         self.params = kernel.params(config)  # the config as the kernel reads it
+        # The opponents' home regions of each attack direction: what every reset places robots by.
+        self._regions = {
+            side: np.array([np.reshape(kernel.home_region(self.params, float(side), robot), (2, 2)) for robot in (2, 3)])
+            for side in (1, -1)
+        }
 
     # ---------------------------------------------------------------- geometry
     def home_regions(self, attack_direction: np.ndarray | int = 1) -> np.ndarray:
         """Opponents' home regions as ``(..., 2 [defender, goalie], 2 [min, max], 2 [x, y])``."""
         d = np.asarray(attack_direction)
-        by_direction = {
-            side: np.array([np.reshape(kernel.home_region(self.params, float(side), robot), (2, 2)) for robot in (2, 3)])
-            for side in (1, -1)
-        }
-        return np.where((d > 0)[..., None, None, None], by_direction[1], by_direction[-1])
+        return np.where((d > 0)[..., None, None, None], self._regions[1], self._regions[-1])
 
     # ------------------------------------------------------------------ resets
     def reset(self, fields: Sequence[int] | np.ndarray | None = None) -> None:
@@ -405,8 +406,7 @@ class SoccerBatch:
         s = self.s
         for i in idx:
             d = int(s.attack_direction[i])
-            regions = self.home_regions(d)
-            centres = regions.mean(axis=1)  # (2, 2)
+            centres = self._regions[d].mean(axis=1)  # (2, 2)
             s.ball[i] = 0.0
             s.ball_vel[i] = 0.0
             s.pos[i, 2:] = centres
@@ -434,25 +434,20 @@ class SoccerBatch:
         """Rejection-sample the attackers' start poses of field ``i`` (its START stream)."""
         gen = self._start[i]
         f = FIELD
-        regions = np.concatenate([self.home_regions(d), self.home_regions(-d)[1:]])  # defender, both penalty areas
+        regions = np.concatenate([self._regions[d], self._regions[-d][1:]])  # defender, both penalty areas
         lim = np.array([f.half_length - f.robot_radius, f.half_width - f.robot_radius])
-        taken = [np.zeros(2), opp_centres[0], opp_centres[1]]
-        poses = []
-        while len(poses) < 2:
+        taken = np.zeros((5, 2))  # the ball's spot, the opponents, then each attacker placed
+        taken[1:3] = opp_centres
+        placed = 0
+        while placed < 2:
             # Drawn in the attack frame: a field attacking -x starts as the same field turned by 180 degrees.
             cand = (gen.random((64, 2)) * 2 - 1) * lim * d
-            inside = np.zeros(len(cand), dtype=bool)
-            for lo, hi in regions:
-                inside |= np.all((cand >= lo - f.robot_radius) & (cand <= hi + f.robot_radius), axis=1)
-            far = np.ones(len(cand), dtype=bool)
-            for p in taken:
-                far &= np.hypot(*(cand - p).T) >= _START_CLEARANCE
-            ok = np.flatnonzero(~inside & far)
-            if len(ok):
-                taken.append(cand[ok[0]])
-                poses.append(cand[ok[0]])
+            k = kernel.first_clear_spot(cand, regions, f.robot_radius, taken[: 3 + placed], _START_CLEARANCE)
+            if k >= 0:
+                taken[3 + placed] = cand[k]
+                placed += 1
         heading = gen.uniform(-np.pi, np.pi, size=2)
-        return np.array(poses), heading if d > 0 else _wrap(heading + np.pi)
+        return taken[3:].copy(), heading if d > 0 else _wrap(heading + np.pi)
 
     # -------------------------------------------------------------------- step
     def step(self, actions: np.ndarray | None = None) -> StepResult:

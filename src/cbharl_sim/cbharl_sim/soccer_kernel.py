@@ -81,6 +81,26 @@ def home_region(p, d, robot):
 
 
 @njit
+def first_clear_spot(spots, regions, margin, taken, clearance):
+    """The first of ``spots`` (k, 2) outside every region (n, 2 [min, max], 2) by ``margin`` and at least
+    ``clearance`` from every point of ``taken``; -1 if none is (a reset's rejection sampling)."""
+    for k in range(spots.shape[0]):
+        x, y = spots[k, 0], spots[k, 1]
+        clear = True
+        for r in range(regions.shape[0]):
+            lo, hi = regions[r, 0], regions[r, 1]
+            if lo[0] - margin <= x <= hi[0] + margin and lo[1] - margin <= y <= hi[1] + margin:
+                clear = False
+                break
+        for t in range(taken.shape[0]):
+            if clear and np.hypot(x - taken[t, 0], y - taken[t, 1]) < clearance:
+                clear = False
+        if clear:
+            return k
+    return -1
+
+
+@njit
 def _inside(x, y, region, margin):
     return region[0] - margin <= x <= region[2] + margin and region[1] - margin <= y <= region[3] + margin
 
