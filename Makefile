@@ -17,6 +17,9 @@ STAMP_CMAKE_FIX := $(VENV)/.stamp-wheel-cmake-fix
 # Inside install/ so that deleting the install tree triggers a rebuild.
 STAMP_BUILD := $(WS)/install/.stamp-build
 STAMP_GENERATED := $(VENV)/.stamp-generated-files-current
+# numba's cache of the cores' compiled code (cbharl_sim/compiled.py) is made for the sources as they are.
+STAMP_COMPILED := $(VENV)/.stamp-compiled-cores
+CORE_SOURCES := $(shell find src -name '*.py' -type f)
 
 # What colcon needs to redo. Python modules are not listed: with --symlink-install
 # the package directories (and the config files) are symlinked, so edits need no rebuild.
@@ -36,7 +39,7 @@ GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/ma
 
 all: setup
 
-setup: $(STAMP_BUILD)
+setup: $(STAMP_BUILD) $(STAMP_COMPILED)
 
 $(PY):
 	@command -v $(PYTHON) >/dev/null || { echo "make: $(PYTHON) not found (the ROS 2 Jazzy wheels need CPython 3.11); set PYTHON=..." >&2; exit 1; }
@@ -67,6 +70,11 @@ endef
 # Order-only: the checks come first, but passing them is no reason to rebuild.
 $(STAMP_BUILD): $(STAMP_CMAKE_FIX) $(BUILD_INPUTS) | $(STAMP_GENERATED)
 	$(colcon_build)
+
+# Compiled at setup, not by the first program that calls the cores (the experiment's loop takes ~16 s).
+$(STAMP_COMPILED): $(STAMP_BUILD) $(CORE_SOURCES) tools/compile_cores.py
+	$(WSRUN) $(PY) tools/compile_cores.py
+	touch $@
 
 # Always runs colcon, which takes ~5 s even with nothing to do (so `setup` skips it then).
 build: $(STAMP_CMAKE_FIX) | $(STAMP_GENERATED)
