@@ -98,6 +98,10 @@ def test_realtime_rate_clock_bad_commands_silent_robots_and_late_ticks(spawn, pr
     probe.spin_until(lambda: int(timing()["late_ticks"]) > late_before, 60, "the late tick on /diagnostics")
     assert float(timing()["longest_tick_interval"]) >= 0.4 and float(timing()["period"]) == pytest.approx(0.05)
     assert 2 * int(timing()["late_ticks"]) < int(timing()["tick_intervals"])  # not every tick was late
+    # The last minute's percentiles hold the stop too (its interval is the window's longest).
+    recent = {key: float(timing()[f"recent_{key}"]) for key in ("interval_p50", "interval_p99", "interval_max", "jitter_p99")}
+    assert recent["interval_max"] >= 0.4 and 0 < recent["interval_p50"] <= recent["interval_p99"] <= recent["interval_max"]
+    assert 0 <= recent["jitter_p99"] <= recent["interval_max"]
 
 
 def test_reset_pause_resume_and_parameters(spawn, probe):

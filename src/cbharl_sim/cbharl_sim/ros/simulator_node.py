@@ -33,7 +33,8 @@ Faults it reports on ``/diagnostics`` (``DIAGNOSTICS_PERIOD``), besides warning
   still, lockstep waits; either way the status turns WARN naming the robot;
 * realtime tick timing: the interval between ticks, and how many came later
   than ``LATE_TICK_FACTOR`` periods after the previous one (WARN above
-  ``LATE_TICK_SHARE`` of them).
+  ``LATE_TICK_SHARE`` of them); over the last ``TIMING_WINDOW`` seconds, the
+  interval's p50 / p99 / max and the p99 of its jitter (|interval - period|).
 """
 
 from __future__ import annotations
@@ -71,6 +72,7 @@ HOUSEKEEPING_PERIOD = 0.05  # [s] lockstep: queued requests and re-publishing wh
 DIAGNOSTICS_PERIOD = 1.0  # [s]
 LATE_TICK_FACTOR = 2.0  # realtime: a tick more than this many periods after the previous one is late
 LATE_TICK_SHARE = 0.001  # realtime: more late ticks than this share of all turns the timing status WARN
+TIMING_WINDOW = 60.0  # [s] realtime: the tick intervals the timing status's percentiles are taken over
 #: The simulator is the clock: with use_sim_time its timers would wait on the /clock only it advances.
 SIM_TIME_REFUSAL = "use_sim_time = True is not allowed: expected false (the simulator publishes /clock; its timers would wait on it)"
 
@@ -128,6 +130,7 @@ class SimulatorNode(Node):
         self._tick_intervals = 0
         self._late_ticks = 0
         self._longest_tick_interval = 0.0
+        self._recent_intervals: collections.deque[float] = collections.deque()  # realtime: the last TIMING_WINDOW s
 
         self._state_pub = self.create_publisher(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
         self._result_pub = self.create_publisher(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
@@ -170,6 +173,7 @@ class SimulatorNode(Node):
                 self.destroy_timer(timer)
         self._tick_timer = None if self._lockstep else self.create_timer(1.0 / st.rate_hz, self._pump)
         self._last_tick_call = None  # a new period: timing starts again
+        self._recent_intervals = collections.deque(maxlen=max(1, round(TIMING_WINDOW * st.rate_hz)))
         self._markers_timer = self.create_timer(1.0 / st.markers_hz, self._publish_markers) if st.markers_hz > 0 else None
 
     # ------------------------------------------------------------- inputs
@@ -315,7 +319,17 @@ class SimulatorNode(Node):
             self._tick_intervals += 1
             self._late_ticks += int(interval > LATE_TICK_FACTOR / self._settings.value.rate_hz)
             self._longest_tick_interval = max(self._longest_tick_interval, interval)
+            self._recent_intervals.append(interval)
         self._last_tick_call = now
+
+    def _recent_timing(self, period: float) -> tuple[float, float, float, float]:
+        """Of the tick intervals of the last TIMING_WINDOW seconds: p50, p99, max, and the p99 of their
+        jitter |interval - period| (NaN before two ticks)."""
+        if not self._recent_intervals:
+            return (float("nan"),) * 4
+        recent = np.fromiter(self._recent_intervals, dtype=float)
+        p50, p99 = np.percentile(recent, [50, 99])
+        return float(p50), float(p99), float(recent.max()), float(np.percentile(np.abs(recent - period), 99))
 
     def _waiting_seconds(self) -> list[float]:
         """Per attacker: how long it has been deciding without a command (0: it is not)."""
@@ -429,6 +443,8 @@ class SimulatorNode(Node):
                     KeyValue(key="tick_intervals", value=str(self._tick_intervals)),
                     KeyValue(key="late_ticks", value=str(late)),
                     KeyValue(key="longest_tick_interval", value=f"{self._longest_tick_interval:.6f}"),
+                    *(KeyValue(key=f"recent_{name}", value=f"{value:.6f}") for name, value in zip(
+                        ("interval_p50", "interval_p99", "interval_max", "jitter_p99"), self._recent_timing(period))),
                 ],
             ))  # fmt: skip
         array = DiagnosticArray(status=statuses)
