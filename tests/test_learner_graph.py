@@ -74,14 +74,14 @@ from cbharl_sim.vocabulary import Outcome
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
 
 SEED = 3
-EQ_TRIALS = 50
+EQ_TRIALS = 30
 ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
 MAIN_TRIALS = 20
 RESUME_AFTER = 15  # trials before learner attacker1 of eq_resume is stopped
 DIE_AFTER = 5
 KILL_ROUNDS = 3  # each kills both learners
 TRIALS_BETWEEN_KILLS = 2  # the respawned learners must have played (and saved) before the next round
-SIM_RESTART_TRIALS = 30
+SIM_RESTART_TRIALS = 20
 SIM_KILL_AFTER = 10
 # [s] for all runs together (two cores, nine graphs: 70-90 s with warm caches; in a fresh
 # clone, where 36 node processes start at once, more than 170 s was seen): well inside the

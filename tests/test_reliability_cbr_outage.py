@@ -57,7 +57,7 @@ def trials_after(stats: list, trial: int) -> list:
 
 
 def test_realtime_learners_decide_without_cases_within_the_timeout_and_use_cases_when_the_service_is_back(spawn, probe):
-    spawn(*simulator_argv("mode:=realtime", "rate_hz:=200.0", "markers_hz:=0.0", f"seed:={SEED}"))
+    spawn(*simulator_argv("mode:=realtime", "rate_hz:=400.0", "markers_hz:=0.0", f"seed:={SEED}"))
     service = spawn(*node_argv(RETRIEVAL))
     players = learners(spawn, "realtime")
     players_started = time.monotonic()

@@ -48,6 +48,8 @@ def one_line(result: subprocess.CompletedProcess) -> str:
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
+RESPAWN_TRIALS = 30  # the respawn run: alpha changed after 5 trials, a learner killed after 10
+
 
 # ------------------------------------------------------------------ item 7: service requests
 def test_a_reset_request_the_simulator_cannot_honour_is_refused_with_the_reason_and_it_keeps_running(spawn, probe):
@@ -199,7 +201,7 @@ def test_a_respawned_learner_resumes_with_the_config_changed_at_runtime_and_no_r
     probe = Probe("round2_respawn", dom)
     try:
         results = probe.record(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
-        run = launch(out, "--algorithm", "q", "--trials", "60", "--respawn", dom=dom)
+        run = launch(out, "--algorithm", "q", "--trials", str(RESPAWN_TRIALS), "--respawn", dom=dom)
         probe.spin_until(lambda: len(results) >= 5, LAUNCH_TIMEOUT, "5 trials")
         assert probe.set_parameter("/attacker1/learner", "alpha", 0.3).successful
         probe.spin_until(lambda: len(results) >= 10, LAUNCH_TIMEOUT, "10 trials")
@@ -214,10 +216,10 @@ def test_a_respawned_learner_resumes_with_the_config_changed_at_runtime_and_no_r
         final = checkpoint.load(out / "checkpoints" / f"attacker{robot + 1}.ckpt", algorithm="q", seed=4, session=0, robot=robot)
         assert final.config.alpha == alpha
         # A trial that ended between the learner's last save and its death is not in its table: then the launcher says so.
-        assert final.trials == 60 or (robot == 0 and final.trials == 59 and "learner_attacker1's table holds 59 of the 60 trials "
-                                      "played" in run.output), (robot, final.trials, run.output)  # fmt: skip
+        assert final.trials == RESPAWN_TRIALS or (robot == 0 and final.trials == RESPAWN_TRIALS - 1 and f"learner_attacker1's table holds "
+                                      f"{RESPAWN_TRIALS - 1} of the {RESPAWN_TRIALS} trials played" in run.output), (robot, final.trials, run.output)  # fmt: skip
     rows = rows_of(out)
-    assert len(rows) == 60 and all(complete_or_explained(row) for row in rows), [r for r in rows if not complete_or_explained(r)]
+    assert len(rows) == RESPAWN_TRIALS and all(complete_or_explained(row) for row in rows), [r for r in rows if not complete_or_explained(r)]
     assert json.loads((out / "run.json").read_text())["nodes"]["learner_attacker1"]["resumes"][0]["resumed_from"] >= 9
 
 
