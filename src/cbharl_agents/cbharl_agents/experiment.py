@@ -139,7 +139,7 @@ __all__ = [
     "BASELINES", "CASE_LEARNING", "COMPARISONS", "FIGURES", "LABELS", "LEARNING", "METRICS", "METRIC_LABELS",
     "METRIC_OUTCOMES", "PAPER_HORIZON", "PAPER_TABLE4", "PRESETS", "PRIMARY_READING", "READINGS", "READING_LETTER",
     "READING_POLICY", "READING_TEXT", "ExperimentConfig", "Job", "Phase", "RandomTeam", "Record", "RuleTeam", "Task",
-    "baseline_trials_per_session", "check_claims", "curve_tests", "difference_tests", "figures", "first_run",
+    "baseline_trials_per_session", "check_claims", "curve_tests", "difference_tests", "figures", "finish_run", "first_run",
     "jsonable", "merge_results", "package_versions", "plan_jobs", "play_phases", "rate", "resolve_workers",
     "run_baseline", "run_experiment", "run_learning", "run_sessions", "run_task", "summary_text", "table4",
     "table4_csv", "table4_markdown", "ttest", "ttest_csv", "window_rates", "window_ttests", "wrong_case_file",
@@ -167,6 +167,27 @@ def run_experiment(
     # experiment.json is written last: a directory without it holds an unfinished run, never an old one.
     (out_dir / "experiment.json").unlink(missing_ok=True)
     raw = run_sessions(config, sim_config, learner_config, retrieval_config, progress)
+    return finish_run(config, raw, name, out_dir, resolve_workers(config), start, sim_config, learner_config,
+                      retrieval_config)  # fmt: skip
+
+
+def finish_run(
+    config: ExperimentConfig,
+    raw: dict,
+    name: str,
+    out_dir: pathlib.Path,
+    workers: int,
+    started: float,
+    sim_config: SimConfig = SimConfig(),
+    learner_config: LearnerConfig = LearnerConfig(),
+    retrieval_config: RetrievalConfig = RetrievalConfig(),
+    extra: dict | None = None,
+) -> dict:
+    """The statistics and files of a run whose sessions are played (``raw``, :func:`merge_results`'s); the result.
+
+    ``started`` is the run's start (``time.perf_counter()``); ``extra`` is added to
+    ``experiment.json`` (a sweep cell's values and tasks).
+    """
     table = table4(raw, config)
     curves = curve_tests(raw, config)
     diffs = difference_tests(raw, config)
@@ -177,11 +198,10 @@ def run_experiment(
     if "cbhaql_wrong" in config.algorithm_list():
         case_files["cbhaql_wrong"] = wrong_case_file(config)
     result = {
-        "config": config, "name": name, "out_dir": str(out_dir), "workers": resolve_workers(config), "raw": raw,
+        "config": config, "name": name, "out_dir": str(out_dir), "workers": workers, "raw": raw,
         "table4": table, "curve_tests": curves, "difference_tests": diffs, "claims": claims, "horizon": horizon,
         "sim_config": sim_config, "learner_config": learner_config, "retrieval_config": retrieval_config,
         "case_files": case_files,
     }  # fmt: skip
-
-    write_results(result, start)
+    write_results(result, started, extra)
     return result

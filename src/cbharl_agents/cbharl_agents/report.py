@@ -235,13 +235,13 @@ def jsonable(x):
     return x
 
 
-def write_results(result: dict, started: float) -> None:
+def write_results(result: dict, started: float, extra: dict | None = None) -> None:
     """Write the files of a finished run ``result`` (:func:`cbharl_agents.experiment.run_experiment`'s) into its
     ``out_dir``; set its ``wall_seconds`` (since ``started``, ``time.perf_counter()``) and ``summary``.
 
     ``experiment.json`` (the config, seeds, the simulator, learner and retrieval
     configs used, the case files' hashes, git commit, times, packages and every
-    number) is written last.
+    number, then ``extra``'s entries) is written last.
     """
     config: ExperimentConfig = result["config"]
     raw, table, curves = result["raw"], result["table4"], result["curve_tests"]
@@ -306,6 +306,6 @@ def write_results(result: dict, started: float) -> None:
         "claims": result["claims"],
         "files": ["outcomes.npz", *FIGURES, "table4.md", "table4.csv", "ttests.csv", "summary.txt", "experiment.json"],
         "outcome_codes": {o.name.lower(): int(o) for o in Outcome},
-    }
+    } | (extra or {})
     _write_text(out_dir / "experiment.json", json.dumps(jsonable(metadata), indent=2) + "\n")
     result["summary"] = summary

@@ -71,7 +71,6 @@ import csv
 import dataclasses
 import io
 import itertools
-import hashlib
 import json
 import logging
 import os
@@ -258,49 +257,20 @@ def final_goal(raw: dict, config: ex.ExperimentConfig, algorithm: str) -> float:
 
 
 def write_cell(cell: Cell, tasks: list[dict], out_dir: pathlib.Path, seconds: float, workers: int) -> None:
-    """Merge a cell's tasks and write the experiment's files for it (``experiment.json`` last)."""
+    """Merge a cell's tasks and write the experiment's files for it (``experiment.json`` last), as
+    :func:`~cbharl_agents.experiment.run_experiment` does, with the cell's values and tasks."""
     config = cell.config
     tasks = sorted(tasks, key=lambda t: t["session"])
-    raw = ex.merge_results(config, [r for t in tasks for r in t["results"]], seconds)
-    table = ex.table4(raw, config)
-    curves = ex.curve_tests(raw, config)
-    diffs = ex.difference_tests(raw, config)
-    claims = ex.check_claims(raw, config, table, curves, diffs)
-    run = curves.get("cbhaql_vs_haql", {}).get("first_run")
-    horizon = None if run is None else run["end"]
-    result = {"config": config, "name": cell.name, "out_dir": str(out_dir), "workers": workers, "raw": raw, "table4": table,
-              "curve_tests": curves, "claims": claims, "horizon": horizon, "wall_seconds": seconds}  # fmt: skip
     (out_dir / "experiment.json").unlink(missing_ok=True)
-    arrays = {f"{a}_{phase}_{k}": v for a, phases in raw["learning"].items() for phase, rec in phases.items() for k, v in rec.items()}
-    arrays |= {f"{b}_{k}": v for b, rec in raw["baselines"].items() for k, v in rec.items()}
-    arrays["sessions"] = np.arange(config.sessions)
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    atomic_write(out_dir / "outcomes.npz", buffer.getvalue())
-    for filename, png in ex.figures(raw, config, table).items():
-        atomic_write(out_dir / filename, png)
-    summary = ex.summary_text(result)
-    for filename, text in (("table4.md", ex.table4_markdown(table, config)), ("table4.csv", ex.table4_csv(table)),
-                           ("ttests.csv", ex.ttest_csv(curves)), ("summary.txt", summary + "\n")):  # fmt: skip
-        atomic_write(out_dir / filename, text.encode())
-    case_files = {"cases": default_case_file()} | ({"wrong_cases": ex.wrong_case_file(config)}
-                                                   if "cbhaql_wrong" in config.algorithm_list() else {})  # fmt: skip
-    metadata = {
-        "cell": cell.name, "values": dict(cell.values), "config": dataclasses.asdict(config),
-        "seeds": {"run_seed": config.seed, "sessions": list(range(config.sessions)),
-                  "streams": "numpy.random.SeedSequence([run_seed, session, stream_id]) (cbharl_sim.seeding)"},
-        "sim_config": dataclasses.asdict(SimConfig()), "learner_config": dataclasses.asdict(cell.learner_config),
-        "retrieval_config": dataclasses.asdict(cell.retrieval_config),
-        "case_files": {k: {"path": str(p), "sha256": hashlib.sha256(pathlib.Path(p).read_bytes()).hexdigest()}
-                       for k, p in case_files.items()},
-        "git_commit": git_commit(), "packages": ex.package_versions(),
+    raw = ex.merge_results(config, [r for t in tasks for r in t["results"]], seconds)
+    extra = {
+        "cell": cell.name, "values": dict(cell.values),
         "tasks": [{"session": t["session"], "host": t["host"], "pid": t["pid"], "attempts": t.get("attempts", 1),
                    "seconds": sum(r["seconds"] for r in t["results"])} for t in tasks],
         "final_goal": {a: final_goal(raw, config, a) for a in config.algorithm_list()},
-        "table4": table, "horizon": horizon, "visits": raw["visits"], "curve_tests": curves,
-        "difference_tests": diffs, "claims": claims,
     }  # fmt: skip
-    atomic_write(out_dir / "experiment.json", (json.dumps(ex.jsonable(metadata), indent=2) + "\n").encode())
+    ex.finish_run(config, raw, cell.name, out_dir, workers, time.perf_counter() - seconds, SimConfig(), cell.learner_config,
+                  cell.retrieval_config, extra)  # fmt: skip
 
 
 def cell_row(cell: Cell, metadata: dict) -> dict:
