@@ -43,9 +43,9 @@ def played_learner(robot: int = 0, trials: int = 3):
 def test_round_trip_restores_tables_draws_and_bookkeeping(tmp_path):
     learner = played_learner()
     path = tmp_path / "attacker1.ckpt"
-    checkpoint.save(path, learner, trials=3, extra={"answered": [3, 0]}, **IDENTITY)
+    checkpoint.save(path, learner, trials=3, extra={"answered": [3, 0], "answered_action": 0}, **IDENTITY)
     loaded = checkpoint.load(path, robot=0, shape=learner.tables.q.shape, **IDENTITY)
-    assert loaded.trials == 3 and loaded.extra == {"answered": [3, 0]}
+    assert loaded.trials == 3 and loaded.extra == {"answered": [3, 0], "answered_action": 0}
     assert loaded.meta["git_commit"] and loaded.meta["algorithm"] == "haql"
     fresh = teams.robot_tables(LearnerConfig(), SEED, [SESSION], 0)
     other = type(learner)(fresh, 0)
@@ -143,6 +143,16 @@ BAD_PAYLOADS = {
     "kept_heuristic_missing": (lambda arrays: arrays.pop("h"), "entry h is missing"),
     "updates_negative": (lambda arrays: arrays["updates"].__setitem__((0, 3, 2), -1), "entry updates holds -1"),
     "updates_misshapen": (set_entry("updates", np.zeros((1, 2, 8), dtype=np.int64)), "entry updates has shape (1, 2, 8)"),
+    # Probe of issue 12, round 3: the learner node's entries of meta.extra, and a trial count no run reaches.
+    "trials_beyond_any_run": (set_meta("trials", 10**30), "meta.trials is 1000000000000000000000000000000, expected 0..10000000"),
+    "extra_trial_without_ended": (set_meta("extra", {"trial": 2}), "meta.extra.ended is 'None', expected true or false"),
+    "extra_trial_null": (set_meta("extra", {"trial": None, "ended": True}), "meta.extra.trial is 'None', expected an int"),
+    "extra_answered_not_a_pair": (set_meta("extra", {"trial": 2, "ended": False, "answered": 5, "answered_action": 1}),
+                                  "meta.extra.answered is '5', expected [trial, step]"),
+    "extra_answered_short": (set_meta("extra", {"trial": 2, "ended": False, "answered": [1], "answered_action": 1}),
+                             "meta.extra.answered is '[1]', expected [trial, step]"),
+    "extra_answered_action_out_of_range": (set_meta("extra", {"trial": 2, "ended": False, "answered": [2, 10], "answered_action": 999}),
+                                           "meta.extra.answered_action is '999', expected an action"),
 }  # fmt: skip
 
 

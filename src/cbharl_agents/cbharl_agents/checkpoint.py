@@ -46,9 +46,12 @@ from cbharl_agents.learner import LearnerConfig, RobotLearner
 from cbharl_sim.files import atomic_write, git_commit
 from cbharl_sim.inputs import InputFileError, read_input
 from cbharl_sim.settings import SettingError, build
+from cbharl_sim.vocabulary import N_ACTIONS
 
 FORMAT = "cbharl-checkpoint"
 VERSION = 3  # 2: the kept heuristic values and the update counts; 3: return_at_decision for the reward summed
+#: The most trials a checkpoint may say it learned (the simulator's max_trials allows no more).
+MAX_TRIALS = 10_000_000
 _MAX_HEADER = 4096  # bytes: a longer first line is not a checkpoint header
 
 
@@ -162,6 +165,32 @@ _META = {"algorithm": str, "seed": int, "session": int, "robot": int, "config": 
          "extra": dict}  # fmt: skip
 
 
+def _is_int(value: Any, low: int, high: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and low <= value <= high
+
+
+def _check_extra(extra: dict) -> None:
+    """Raise ``ValueError`` for an entry of ``meta.extra`` that the learner node would use and that is not what it writes.
+
+    The learner node writes ``{}``, or ``trial`` (an int >= 0) with ``ended`` (a bool), and
+    then maybe ``answered`` ([trial, step], ints >= 0) with ``answered_action`` (an action).
+    """
+    def bad(key: str, expected: str) -> ValueError:
+        return ValueError(f"meta.extra.{key} is {str(extra.get(key))[:40]!r}, expected {expected}")
+
+    if "trial" in extra or "ended" in extra:
+        if not _is_int(extra.get("trial"), 0, 2**32 - 1):
+            raise bad("trial", "an int in 0..2**32-1 (with ended)")
+        if not isinstance(extra.get("ended"), bool):
+            raise bad("ended", "true or false (with trial)")
+    if "answered" in extra or "answered_action" in extra:
+        answered = extra.get("answered")
+        if not (isinstance(answered, list) and len(answered) == 2 and all(_is_int(v, 0, 2**32 - 1) for v in answered)):
+            raise bad("answered", "[trial, step], ints in 0..2**32-1 (with answered_action)")
+        if not _is_int(extra.get("answered_action"), 0, N_ACTIONS - 1):
+            raise bad("answered_action", f"an action 0..{N_ACTIONS - 1} (with answered)")
+
+
 def _check_payload(arrays: dict, meta: Any) -> LearnerConfig:
     """Raise ``ValueError`` naming the first entry of a (checksummed) payload that is missing, misshapen or out of range.
 
@@ -172,8 +201,9 @@ def _check_payload(arrays: dict, meta: Any) -> LearnerConfig:
     for key, kind in _META.items():
         if not isinstance(meta.get(key), kind) or isinstance(meta.get(key), bool):
             raise ValueError(f"meta.{key} is missing or not {kind.__name__}: {str(meta.get(key))[:40]!r}")
-    if meta["trials"] < 0:
-        raise ValueError(f"meta.trials is {meta['trials']}")
+    if not 0 <= meta["trials"] <= MAX_TRIALS:
+        raise ValueError(f"meta.trials is {str(meta['trials'])[:40]}, expected 0..{MAX_TRIALS}")
+    _check_extra(meta["extra"])
     missing = sorted({f.name for f in dataclasses.fields(LearnerConfig)} - set(meta["config"]))
     if missing:
         raise ValueError(f"meta.config lacks {', '.join(missing)}")
