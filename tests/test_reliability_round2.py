@@ -312,6 +312,11 @@ def test_a_learner_that_sees_another_learner_of_its_robot_says_so(spawn):
 def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
     malformed = tmp_path / "malformed.yaml"
     malformed.write_text("a: [\n")
+    deep, long_int, scalar, sequence = (tmp_path / f"{name}.yaml" for name in ("deep", "long_int", "scalar", "sequence"))
+    deep.write_text("/**:\n  ros__parameters:\n    x: " + "[" * 100_000 + "]" * 100_000 + "\n")
+    long_int.write_text("/**:\n  ros__parameters:\n    rate_hz: " + "1" * 5000 + "\n")
+    scalar.write_text("42\n")
+    sequence.write_text("- 1\n- 2\n")
     cases = [
         (simulator_argv("rate_hx:=5.0"), "simulator: rate_hx is not a parameter of /simulator (given at start-up, in -p or a "
                                          "params file); did you mean 'rate_hz'?"),
@@ -320,6 +325,13 @@ def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
         ([*simulator_argv(), "--params-file", str(malformed)],
          f"simulator: --params-file {malformed}: not YAML: while parsing a flow node expected the node content"),
         ([*simulator_argv(), "--params-file", str(tmp_path)], f"simulator: --params-file {tmp_path}: is a directory"),
+        # Probe of issue 12, round 3: YAML that parses into nothing usable, or into no mapping of nodes.
+        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: not YAML: nested too deeply"),
+        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not YAML: Exceeds the limit"),
+        ([*simulator_argv(), "--params-file", str(scalar)],
+         f"simulator: --params-file {scalar}: the top level must be a mapping of node names to their ros__parameters, got a int"),
+        ([*simulator_argv(), "--params-file", str(sequence)],
+         f"simulator: --params-file {sequence}: the top level must be a mapping of node names to their ros__parameters, got a list"),
     ]  # fmt: skip
     for argv, expected in cases:
         result = subprocess.run(argv, capture_output=True, text=True, timeout=60)

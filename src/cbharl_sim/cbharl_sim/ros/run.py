@@ -79,11 +79,19 @@ def check_params_files(argv: list[str]) -> None:
         if option != "--params-file":
             continue
         try:
-            yaml.load(read_input(path).decode("utf-8", errors="replace"), Loader=YamlLoader)  # noqa: S506 (safe)
+            doc = yaml.load(read_input(path).decode("utf-8", errors="replace"), Loader=YamlLoader)  # noqa: S506 (safe)
         except InputFileError as err:
             raise SettingError(f"--params-file {err}") from None
         except yaml.YAMLError as err:
-            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())}") from None
+            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())[:200]}") from None
+        except RecursionError:
+            raise SettingError(f"--params-file {path}: not YAML: nested too deeply") from None
+        except ValueError as err:  # a value PyYAML cannot make, e.g. an integer of more than 4300 digits
+            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())[:200]}") from None
+        if doc is not None and not isinstance(doc, dict):
+            # rcl accepts a scalar without a word, and says a list is wrong only after a log line of its own.
+            raise SettingError(f"--params-file {path}: the top level must be a mapping of node names to their "
+                               f"ros__parameters, got a {type(doc).__name__}")  # fmt: skip
 
 
 def check_overrides(node: Node) -> None:
