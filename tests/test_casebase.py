@@ -284,6 +284,23 @@ def test_an_error_message_quotes_only_what_it_prints_of_a_value():
     assert casebase._show([0.2, 1.25]) == "[0.2, 1.25]" and casebase._show("x" * 100) == "'" + "x" * 56 + "..."
 
 
+def test_an_error_message_stays_small_whatever_the_file_holds(tmp_path):
+    """Probe of issue 12, round 3: a huge id, a huge key, an endless list of mistakes, an integer PyYAML cannot make."""
+    files = {
+        "long_id": "cases:\n- id: " + "a" * 1_000_000 + "\n",
+        "long_key": "cases:\n- " + "k" * 1_000_000 + ": 1\n",
+        "many_mistakes": "cases:\n- {" + ", ".join(f"k{i}: {i}" for i in range(20_000)) + "}\n",
+        "long_int": "cases:\n- id: " + "1" * 5000 + "\n",
+    }
+    for kind, text in files.items():
+        path = tmp_path / f"{kind}.yaml"
+        path.write_text(text)
+        with pytest.raises(CaseFileError) as caught:
+            load_case_file(path)
+        errors = caught.value.errors
+        assert len(errors) <= casebase.MAX_ERRORS + 1 and all(len(e) < 500 for e in errors), (kind, len(errors), max(map(len, errors)))
+
+
 def test_a_case_file_that_is_not_a_regular_file_is_refused_without_reading_it(tmp_path):
     fifo = tmp_path / "cases.yaml"
     os.mkfifo(fifo)  # reading it would wait for a writer forever

@@ -73,6 +73,8 @@ _WAYPOINT_TOLERANCE = 1e-6  # [m]: "the first waypoint is the ball"
 #: retrieval divides by the radius squared (a radius of 1e-200 m would overflow to inf).
 MIN_SCOPE_RADIUS = 0.01  # [m]
 _SHOW_WIDTH = 60  # characters of a value quoted in an error message
+#: The most mistakes one load reports: a file of 64 MiB could otherwise hold millions, each a line of message.
+MAX_ERRORS = 50
 
 
 class CaseFileError(ValueError):
@@ -174,6 +176,16 @@ class _Bad(Exception):
     def __init__(self, message: str, field: str = "") -> None:
         super().__init__(message)
         self.message, self.field = message, field
+
+
+class _TooMany(Exception):
+    """:data:`MAX_ERRORS` mistakes are reported: the check stops."""
+
+
+def _key(key: Any) -> str:
+    """A mapping key of the file as it is named in a message: cut at ``_SHOW_WIDTH`` characters."""
+    text = str(key)[: _SHOW_WIDTH + 1]
+    return text if len(text) <= _SHOW_WIDTH else text[: _SHOW_WIDTH - 3] + "..."
 
 
 class _Full(Exception):
@@ -350,7 +362,7 @@ def _check_fields(value: Any, schema: dict, prefix: str, report: Callable[[str, 
         if key not in schema:
             close = difflib.get_close_matches(str(key), list(schema), n=1)
             hint = f"; did you mean {close[0]!r}?" if close else f" (known: {', '.join(schema)})"
-            report(f"{prefix}{key}", f"unknown field {str(key)!r}{hint}")
+            report(f"{prefix}{_key(key)}", f"unknown field {_key(key)!r}{hint}")
     for key, check in schema.items():
         if key not in value:
             report(f"{prefix}{key}", "missing")
@@ -406,6 +418,8 @@ def _parse(text: str, name: str) -> list[dict]:
         raise CaseFileError([f"{name}: YAML does not parse: {' '.join(str(exc).split())}"]) from None
     except RecursionError:
         raise CaseFileError([f"{name}: YAML does not parse: nested too deeply"]) from None
+    except ValueError as exc:  # a value PyYAML cannot make, e.g. an integer of more than 4300 digits
+        raise CaseFileError([f"{name}: YAML does not parse: {' '.join(str(exc).split())[:200]}"]) from None
     if not isinstance(doc, dict) or "cases" not in doc:
         raise CaseFileError([f"{name}: the top level must be a mapping with a 'cases' list, got {_show(doc)}"])
     if not isinstance(doc["cases"], list):
@@ -413,7 +427,7 @@ def _parse(text: str, name: str) -> list[dict]:
         raise CaseFileError([f"{name}: 'cases' must be a list of cases, got {got} (line {doc.lines['cases']})"])
     extra = [key for key in doc if key != "cases"]
     if extra:
-        raise CaseFileError([f"{name}: unknown top-level key {str(extra[0])!r} (line {doc.lines[extra[0]]}): "
+        raise CaseFileError([f"{name}: unknown top-level key {_key(extra[0])!r} (line {doc.lines[extra[0]]}): "
                              "the file holds one key, 'cases'"])
     if not doc["cases"]:
         raise CaseFileError([f"{name}: 'cases' is empty: a case file needs at least one case"])
@@ -423,18 +437,24 @@ def _parse(text: str, name: str) -> list[dict]:
     first_seen: dict[str, int] = {}
     for index, raw in enumerate(doc["cases"]):
         raw_id = raw.get("id") if isinstance(raw, dict) else None
-        label = f"case {raw_id!r}" if isinstance(raw_id, str) and _ID.match(raw_id) else f"case at index {index}"
+        label = f"case {_show(raw_id)}" if isinstance(raw_id, str) and _ID.match(raw_id) else f"case at index {index}"
 
         def report(field: str, message: str, raw=raw, index=index, label=label) -> None:
             line = _line_of(raw, field) if field else doc["cases"].lines[index]
             errors.append(f"{name}: {label} field {field or '(case)'}: {message} (line {line or doc['cases'].lines[index]})")
+            if len(errors) >= MAX_ERRORS:
+                raise _TooMany
 
-        case = _check_case(raw, report)
+        try:
+            case = _check_case(raw, report)
+            if case is not None and case["id"] in first_seen:
+                other = first_seen[case["id"]]
+                report("id", f"duplicate id (also the case at index {other}, line {doc['cases'].lines[other]})")
+                continue
+        except _TooMany:
+            errors.append(f"{name}: stopped after {MAX_ERRORS} mistakes (case at index {index} of {len(doc['cases'])})")
+            break
         if case is None:
-            continue
-        if case["id"] in first_seen:
-            other = first_seen[case["id"]]
-            report("id", f"duplicate id (also the case at index {other}, line {doc['cases'].lines[other]})")
             continue
         first_seen[case["id"]] = index
         cases.append(case)
