@@ -220,6 +220,11 @@ class SimulatorNode(Node):
         self.get_logger().warn(f"command rejected: {reason}", throttle_duration_sec=1.0)
 
     def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
+        limit = self._settings.value.max_trials
+        if limit > 0 and self._trials_done >= limit:  # no tick comes: a queued reset would never start a trial
+            response.success = False
+            response.message = f"refused: max_trials ({limit}) trials are played; raise max_trials first for another trial"
+            return response
         if request.use_seed:
             try:
                 check_run_seed(request.seed)
