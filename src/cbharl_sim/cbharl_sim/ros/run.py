@@ -40,7 +40,8 @@ import sys
 from typing import Callable
 
 import rclpy
-from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException
+from rclpy.exceptions import (InvalidNamespaceException, InvalidNodeNameException, InvalidParameterTypeException,
+                              InvalidTopicNameException)
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -60,7 +61,9 @@ except ImportError:  # pragma: no cover - rclpy's private module moved
     RCLError = RuntimeError
 
 #: What rclpy raises for bad ``--ros-args``: at init (a params file) or when the node is made (a remapped name).
-_ROS_ARGS_ERRORS = (RCLError, InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException)
+#: InvalidParameterTypeException: a start-up value of a parameter rclpy declares itself (use_sim_time:=1) of the wrong type.
+_ROS_ARGS_ERRORS = (RCLError, InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException,
+                    InvalidParameterTypeException)
 
 
 def ros_error_line(err: BaseException) -> str:
