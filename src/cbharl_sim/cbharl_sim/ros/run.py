@@ -40,7 +40,8 @@ import sys
 from typing import Callable
 
 import rclpy
-from rclpy.exceptions import InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException
+from rclpy.exceptions import (InvalidNamespaceException, InvalidNodeNameException, InvalidParameterTypeException,
+                              InvalidTopicNameException)
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.subscription import Subscription
@@ -60,7 +61,9 @@ except ImportError:  # pragma: no cover - rclpy's private module moved
     RCLError = RuntimeError
 
 #: What rclpy raises for bad ``--ros-args``: at init (a params file) or when the node is made (a remapped name).
-_ROS_ARGS_ERRORS = (RCLError, InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException)
+#: InvalidParameterTypeException: a start-up value of a parameter rclpy declares itself (use_sim_time:=1) of the wrong type.
+_ROS_ARGS_ERRORS = (RCLError, InvalidNamespaceException, InvalidNodeNameException, InvalidTopicNameException,
+                    InvalidParameterTypeException)
 
 
 def ros_error_line(err: BaseException) -> str:
@@ -79,11 +82,19 @@ def check_params_files(argv: list[str]) -> None:
         if option != "--params-file":
             continue
         try:
-            yaml.load(read_input(path).decode("utf-8", errors="replace"), Loader=YamlLoader)  # noqa: S506 (safe)
+            doc = yaml.load(read_input(path).decode("utf-8", errors="replace"), Loader=YamlLoader)  # noqa: S506 (safe)
         except InputFileError as err:
             raise SettingError(f"--params-file {err}") from None
         except yaml.YAMLError as err:
-            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())}") from None
+            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())[:200]}") from None
+        except RecursionError:
+            raise SettingError(f"--params-file {path}: not YAML: nested too deeply") from None
+        except ValueError as err:  # a value PyYAML cannot make, e.g. an integer of more than 4300 digits
+            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())[:200]}") from None
+        if doc is not None and not isinstance(doc, dict):
+            # rcl accepts a scalar without a word, and says a list is wrong only after a log line of its own.
+            raise SettingError(f"--params-file {path}: the top level must be a mapping of node names to their "
+                               f"ros__parameters, got a {type(doc).__name__}")  # fmt: skip
 
 
 def check_overrides(node: Node) -> None:
