@@ -74,3 +74,14 @@ def test_call_rejects_a_bad_field():
     )
     assert result.returncode == 1
     assert "has no field 'robot'" in result.stderr
+
+
+def test_call_refuses_a_yaml_alias():
+    # An alias can make a value far larger than its text (an alias bomb): the request is refused before any call.
+    result = subprocess.run(
+        ["cbharl-inspect", "call", graph.RETRIEVE_CASE, "cbharl_msgs/srv/RetrieveCase", "{a: &x 1, robot_id: *x}",
+         "--timeout", "1"],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert result.returncode == 1
+    assert "request: not valid YAML at line 1, column 20: alias *x is not allowed" in result.stderr, result.stderr

@@ -177,7 +177,8 @@ def test_a_sweep_on_a_loopback_cluster_equals_the_in_process_experiment_and_resu
         ("grid: {experiment.wrong_case_file: [wrong, nope.yaml]}\n", "sweep.yaml: grid: experiment.wrong_case_file[1] = 'nope.yaml': cannot load case file"),
         ("experiment: {sessions: 1}\ngrid: {learner.xi: [1.0]}\n", "sweep.yaml: sessions = 1 is not allowed: expected an integer >= 2"),
         ("grid: {learner.xi: [1.0]}\nheatmap: cbr\n", "sweep.yaml: heatmap = 'cbr' is not allowed: expected one of the algorithms run"),
-        ("grid: [learner.xi\n", "sweep.yaml: not valid YAML: expected ',' or ']', but got '<stream end>' (line 2, column 1)"),
+        ("grid: [learner.xi\n", "sweep.yaml: not valid YAML at line 2, column 1: expected ',' or ']', but got '<stream end>'"),
+        ("experiment: &e {preset: small}\ngrid: {learner.xi: [1.0]}\nname: *e\n", "sweep.yaml: not valid YAML at line 3, column 7: alias *e is not allowed"),
         ("experiment: [3]\ngrid: {learner.xi: [1.0]}\n", "sweep.yaml: experiment = [3] is not allowed: expected a mapping"),
     ],
 )
@@ -188,3 +189,10 @@ def test_a_bad_sweep_file_stops_with_one_line_naming_the_mistake(tmp_path, capsy
     assert err.startswith("cbharl-sweep: " + message), err
     assert err.count("\n") == 1
     assert not (tmp_path / "sweep-sweep").exists()
+
+
+def test_a_sweep_file_that_is_not_a_regular_file_is_refused(tmp_path, capsys):
+    fifo = tmp_path / "sweep.yaml"
+    os.mkfifo(fifo)  # reading it would wait for a writer forever
+    assert sweep.main([str(fifo), "--results-dir", str(tmp_path)]) == 2
+    assert capsys.readouterr().err == f"cbharl-sweep: {fifo}: is a FIFO; expected a regular file\n"

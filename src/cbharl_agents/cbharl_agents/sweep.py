@@ -80,7 +80,6 @@ import time
 from typing import Any, Sequence
 
 import numpy as np
-import yaml
 
 from cbharl_agents import experiment as ex
 from cbharl_agents.learner import LearnerConfig
@@ -88,6 +87,7 @@ from cbharl_cbr.casebase import CASE_FILE_NAME, WRONG_CASE_FILE_NAME, CaseFileEr
 from cbharl_cbr.retrieval import RetrievalConfig
 from cbharl_sim.config import SimConfig
 from cbharl_sim.files import atomic_write, git_commit
+from cbharl_sim.inputs import InputFileError, read_yaml
 from cbharl_sim.settings import SettingError, build, describe
 from cbharl_sim.vocabulary import Outcome
 
@@ -146,13 +146,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read and check a sweep file (see the module docstring); :class:`SweepError` names the first mistake."""
     path = pathlib.Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise SweepError(f"{path}: cannot read it: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        raise SweepError(f"{path.name}: not valid YAML: {getattr(error, 'problem', None) or error}{where}") from None
+        data = read_yaml(path, path.name)
+    except InputFileError as error:
+        raise SweepError(str(error)) from None
     where = f"{path.name}: "
     if not isinstance(data, dict):
         raise SweepError(f"{where}expected a mapping with keys {', '.join(TOP_KEYS)}, got {type(data).__name__}")

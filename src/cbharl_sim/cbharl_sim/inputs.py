@@ -5,7 +5,8 @@ reads only a regular file (a FIFO or a device would block or never end) of at mo
 ``max_bytes``; :class:`YamlLoader` is PyYAML's safe loader without aliases, so
 what a YAML file holds is at most as large as the file (ten levels of nested
 aliases in 830 bytes expand to gigabytes). Errors are :class:`InputFileError`, one
-line naming the file.
+line naming the file. :func:`read_yaml` (a file) and :func:`parse_yaml` (text, e.g. a
+command-line value) are the one way the project reads YAML it is handed.
 
 Pure Python + PyYAML.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import os
 import stat
+from typing import Any
 
 import yaml
 
@@ -58,3 +60,28 @@ class YamlLoader(yaml.SafeLoader):
                 None, None, f"alias *{event.anchor} is not allowed here (write the value out)", event.start_mark
             )
         return super().compose_node(parent, index)
+
+
+def parse_yaml(text: str, name: str, loader: type[yaml.SafeLoader] = YamlLoader) -> Any:
+    """The YAML document ``text`` (from ``name``) parsed by ``loader`` (a :class:`YamlLoader`); :class:`InputFileError` if it is not YAML."""
+    try:
+        return yaml.load(text, Loader=loader)  # noqa: S506 (a SafeLoader subclass)
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = " ".join(str(getattr(err, "problem", None) or err).split())[:200]
+        raise InputFileError(f"{name}: not valid YAML{at}: {problem}") from None
+    except RecursionError:
+        raise InputFileError(f"{name}: not valid YAML: nested too deeply") from None
+    except ValueError as err:  # a value PyYAML cannot make, e.g. an integer of more than 4300 digits
+        raise InputFileError(f"{name}: not valid YAML: {' '.join(str(err).split())[:200]}") from None
+
+
+def read_yaml(path: str | os.PathLike, name: str | None = None, max_bytes: int = MAX_INPUT_BYTES) -> Any:
+    """The YAML document in the regular file ``path`` (:func:`read_input`, :func:`parse_yaml`); ``name``: the file's name in errors of its text."""
+    name = os.fspath(path) if name is None else name
+    try:
+        text = read_input(path, max_bytes).decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise InputFileError(f"{name}: not UTF-8 text (byte {err.start})") from None
+    return parse_yaml(text, name)

@@ -30,6 +30,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosidl_parser.definition import FLOATING_POINT_TYPES, AbstractNestedType, BasicType, NamespacedType
 
 from cbharl_sim import ros_env
+from cbharl_sim.inputs import InputFileError, parse_yaml
 
 
 class InspectError(Exception):
@@ -194,9 +195,9 @@ def cmd_call(node: Node, args: argparse.Namespace) -> int:
     if not hasattr(service_type, "Request"):
         raise InspectError(f"{args.type} is not a service type")
     try:
-        values = yaml.safe_load(args.values) or {}
-    except yaml.YAMLError as error:
-        raise InspectError(f"request is not valid YAML: {error}") from None
+        values = parse_yaml(args.values, "request") or {}
+    except InputFileError as error:
+        raise InspectError(str(error)) from None
     request = build_message(service_type.Request, values)
     client = node.create_client(service_type, args.service)
     if not client.wait_for_service(timeout_sec=args.timeout):
