@@ -70,6 +70,7 @@ from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings
 from cbharl_sim import ros_env
 from cbharl_sim.config import NodeSettings, SimConfig, SimulatorSettings
 from cbharl_sim.inputs import InputFileError, read_input
+from cbharl_sim.params_files import ParamsFileError, applies, params_file_sections
 from cbharl_sim.settings import SettingError, add_options, build, describe, setting, setting_of
 from cbharl_sim.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES, Outcome
@@ -191,6 +192,20 @@ def remap_args(namespace: str) -> list[str]:
         for name in absolute_names():
             args += ["-r", f"{name}:={ns}{name}"]
     return args
+
+
+def learner_namespace(ns: str, robot: int) -> str:
+    """The namespace of robot ``robot``'s learner in the graph namespace ``ns``."""
+    return f"{ns}/{ROBOT_NAMES[robot]}"
+
+
+def params_nodes(args: "LaunchSettings") -> dict[str, list[str]]:
+    """Each extra params-file option -> the nodes (fully qualified) it is passed to."""
+    from cbharl_sim.ros import graph
+
+    ns = graph_namespace(args.namespace)
+    return {"--sim-params": [f"{ns}/{graph.SIMULATOR_NODE}"], "--retrieval-params": [f"{ns}/{graph.RETRIEVAL_NODE}"],
+            "--learner-params": [f"{learner_namespace(ns, r)}/{graph.LEARNER_NODE}" for r in range(N_ATTACKERS)]}  # fmt: skip
 
 
 def params_yaml(values: dict) -> str:
@@ -357,7 +372,7 @@ class Launcher:
                 "checkpoint_dir": str(self.out / "checkpoints"), "checkpoint_every": checkpoint_every(a), "resume": False,
             }  # fmt: skip
             specs.append(
-                NodeSpec(f"learner_{ROBOT_NAMES[r]}", "cbharl_agents.ros.learner_node", f"{ns}/{ROBOT_NAMES[r]}", learner,
+                NodeSpec(f"learner_{ROBOT_NAMES[r]}", "cbharl_agents.ros.learner_node", learner_namespace(ns, r), learner,
                          list(a.learner_params))
             )  # fmt: skip
         return specs
@@ -1023,13 +1038,24 @@ def parse_args(argv: list[str] | None) -> LaunchSettings:
             if value:
                 parser_.error(f"{option} is for the retrieval service, which only {' and '.join(CASE_ALGORITHMS)} use, "
                               f"not --algorithm {args.algorithm}")  # fmt: skip
+    for option, path in [("--case-file", args.case_file)] if args.case_file else []:
+        try:
+            check_input_file(option, path)
+        except argparse.ArgumentTypeError as err:
+            parser_.error(str(err))
+    nodes = params_nodes(args)
     for option, paths in (("--sim-params", args.sim_params), ("--learner-params", args.learner_params),
-                          ("--retrieval-params", args.retrieval_params), ("--case-file", [args.case_file] if args.case_file else [])):  # fmt: skip
+                          ("--retrieval-params", args.retrieval_params)):  # fmt: skip
         for path in paths:
             try:
-                check_input_file(option, path)
-            except argparse.ArgumentTypeError as err:
-                parser_.error(str(err))
+                sections = params_file_sections(path)
+            except ParamsFileError as err:
+                parser_.error(f"{option} {err}")
+            # rcl ignores a section for no node without a word (/attacker3/learner, a typo): refuse it.
+            for key in sections:
+                if not any(applies(key, node) for node in nodes[option]):
+                    parser_.error(f"{option} {path}: section {key} applies to none of the nodes it is for "
+                                  f"({', '.join(nodes[option])}); expected one of them, /** or a pattern matching one")  # fmt: skip
     if args.namespace:
         from rclpy.exceptions import InvalidNamespaceException
         from rclpy.validate_namespace import validate_namespace

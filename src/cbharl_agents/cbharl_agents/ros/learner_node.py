@@ -63,7 +63,7 @@ DIAGNOSTICS_PERIOD = 1.0  # [s]
 
 class LearnerNode(Node):
     def __init__(self) -> None:
-        super().__init__("learner")
+        super().__init__(graph.LEARNER_NODE)
         self._settings = ParameterBinding(self, LearnerNodeSettings)
         self._config = ParameterBinding(self, LearnerConfig, self._on_config)
         st = self._settings.value

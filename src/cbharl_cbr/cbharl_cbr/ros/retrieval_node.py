@@ -98,7 +98,7 @@ def load_cases(case_file: str):
 
 class RetrievalNode(Node):
     def __init__(self) -> None:
-        super().__init__("retrieval")
+        super().__init__(graph.RETRIEVAL_NODE)
         self._settings = ParameterBinding(self, RetrievalNodeSettings)
         self._config = ParameterBinding(self, RetrievalConfig, self._on_config)
         self._announce_large_file(self._settings.value.case_file)

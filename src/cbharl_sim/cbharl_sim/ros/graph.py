@@ -22,6 +22,8 @@ CASE_SUGGESTION = "/case_suggestion"  # cbharl_msgs/msg/CaseSuggestion, by the C
 
 # Services.
 RETRIEVE_CASE = "/retrieve_case"  # cbharl_msgs/srv/RetrieveCase, served by the CBR node
+#: The nodes' names (a learner's namespace is its robot's: /attacker1/learner).
+SIMULATOR_NODE, RETRIEVAL_NODE, LEARNER_NODE = "simulator", "retrieval", "learner"
 RESET_TRIAL = "~/reset_trial"  # cbharl_msgs/srv/ResetTrial, private to the simulator
 PAUSE = "~/pause"  # private to the simulator
 RESUME = "~/resume"  # private to the simulator

@@ -47,11 +47,9 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
-import yaml
-
 from cbharl_sim import ros_env
 from cbharl_sim.config import NodeSettings
-from cbharl_sim.inputs import InputFileError, YamlLoader, read_input
+from cbharl_sim.params_files import ParamsFileError, applies, params_file_sections
 from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
 from cbharl_sim.settings import SettingError
 
@@ -72,29 +70,31 @@ def ros_error_line(err: BaseException) -> str:
     return re.sub(r",? at \S+\.c:\d+", "", text).removeprefix("failed to initialize rcl: ")
 
 
-def check_params_files(argv: list[str]) -> None:
-    """Raise :class:`SettingError` (one line) for a ``--params-file`` of ``argv`` that cannot be read or is not YAML.
+def params_files(argv: list[str]) -> list[str]:
+    """The ``--params-file`` paths of ``argv``'s ``--ros-args``."""
+    ros_args = argv[argv.index("--ros-args") + 1 :] if "--ros-args" in argv else []
+    return [path for option, path in zip(ros_args, ros_args[1:]) if option == "--params-file"]
+
+
+def check_params_files(argv: list[str]) -> dict[str, list[str]]:
+    """Each ``--params-file`` of ``argv`` -> its node sections; :class:`SettingError` (one line) for one that
+    cannot be read or is not a params file.
 
     rcl would say so too, but after a line of its own log, and it reads a FIFO forever.
     """
-    ros_args = argv[argv.index("--ros-args") + 1 :] if "--ros-args" in argv else []
-    for option, path in zip(ros_args, ros_args[1:]):
-        if option != "--params-file":
-            continue
-        try:
-            doc = yaml.load(read_input(path).decode("utf-8", errors="replace"), Loader=YamlLoader)  # noqa: S506 (safe)
-        except InputFileError as err:
-            raise SettingError(f"--params-file {err}") from None
-        except yaml.YAMLError as err:
-            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())[:200]}") from None
-        except RecursionError:
-            raise SettingError(f"--params-file {path}: not YAML: nested too deeply") from None
-        except ValueError as err:  # a value PyYAML cannot make, e.g. an integer of more than 4300 digits
-            raise SettingError(f"--params-file {path}: not YAML: {' '.join(str(err).split())[:200]}") from None
-        if doc is not None and not isinstance(doc, dict):
-            # rcl accepts a scalar without a word, and says a list is wrong only after a log line of its own.
-            raise SettingError(f"--params-file {path}: the top level must be a mapping of node names to their "
-                               f"ros__parameters, got a {type(doc).__name__}")  # fmt: skip
+    try:
+        return {path: params_file_sections(path) for path in params_files(argv)}
+    except ParamsFileError as err:
+        raise SettingError(f"--params-file {err}") from None
+
+
+def check_sections_apply(sections: dict[str, list[str]], node: Node) -> None:
+    """Raise :class:`SettingError` for a params file none of whose sections applies to ``node`` (rcl ignores it)."""
+    fqn = node.get_fully_qualified_name()
+    for path, keys in sections.items():
+        if keys and not any(applies(key, fqn) for key in keys):
+            raise SettingError(f"--params-file {path}: no section applies to node {fqn} (sections: {', '.join(keys[:5])}); "
+                               f"expected {fqn}, /** or a pattern matching it")  # fmt: skip
 
 
 def check_overrides(node: Node) -> None:
@@ -164,11 +164,12 @@ def run_node(
     """
     ros_env.apply_defaults(os.environ)
     try:
-        check_params_files(sys.argv if args is None else args)
+        sections = check_params_files(sys.argv if args is None else args)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
         executor_kind = ParameterBinding(node, NodeSettings).value.executor
+        check_sections_apply(sections, node)
         check_overrides(node)
         executor = make_executor(executor_kind, node.context)
         install_signal_handlers(SignalHandlerOptions.ALL)  # Ctrl-C from now on also wakes and ends the spin
