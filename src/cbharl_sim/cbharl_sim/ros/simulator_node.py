@@ -104,7 +104,7 @@ class SimulatorNode(Node):
     """One field, ticked by a wall timer (realtime) or by the commands it waits for (lockstep)."""
 
     def __init__(self) -> None:
-        super().__init__("simulator")
+        super().__init__(graph.SIMULATOR_NODE)
         if self.get_parameter("use_sim_time").value is True:
             raise SettingError(SIM_TIME_REFUSAL)
         self.add_on_set_parameters_callback(self._refuse_sim_time)
@@ -223,11 +223,17 @@ class SimulatorNode(Node):
         self._rejected[kind] += 1
         self.get_logger().warn(f"command rejected: {reason}", throttle_duration_sec=1.0)
 
-    def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
+    def _played_out(self) -> str | None:
+        """Why a request that needs another tick cannot be honoured (max_trials are played: no tick comes), or None."""
         limit = self._settings.value.max_trials
-        if limit > 0 and self._trials_done >= limit:  # no tick comes: a queued reset would never start a trial
-            response.success = False
-            response.message = f"refused: max_trials ({limit}) trials are played; raise max_trials first for another trial"
+        if limit > 0 and self._trials_done >= limit:
+            return f"refused: max_trials ({limit}) trials are played; raise max_trials first for another trial"
+        return None
+
+    def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
+        refusal = self._played_out()
+        if refusal:
+            response.success, response.message = False, refusal
             return response
         if request.use_seed:
             try:
@@ -242,12 +248,20 @@ class SimulatorNode(Node):
         return response
 
     def _on_pause(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        refusal = self._played_out()
+        if refusal:
+            response.success, response.message = False, refusal
+            return response
         self._requests.append(("pause", True))
         response.success, response.message = True, "pausing at the next tick"
         self._post()
         return response
 
     def _on_resume(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        refusal = self._played_out()
+        if refusal:
+            response.success, response.message = False, refusal
+            return response
         self._requests.append(("pause", False))
         response.success, response.message = True, "resuming at the next tick"
         self._post()
@@ -351,8 +365,7 @@ class SimulatorNode(Node):
             self.get_logger().warn(f"no command from {', '.join(late)}: {consequence}", throttle_duration_sec=5.0)
 
     def _finished(self) -> bool:
-        limit = self._settings.value.max_trials
-        return self._needs_reset and limit > 0 and self._trials_done >= limit
+        return self._needs_reset and self._played_out() is not None
 
     def _tick(self) -> None:
         batch, s = self._batch, self._batch.s
