@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import os
 import re
 import signal
@@ -18,6 +19,7 @@ import threading
 import pytest
 from cbharl_msgs.msg import FieldState, LearningStats, TrialResult
 from cbharl_msgs.srv import ResetTrial
+from std_srvs.srv import Trigger
 from conftest import other_domain, wait_for_line
 from rosprobe import RETRIEVAL, Probe, alive, learner_argv, node_argv, simulator_argv, spin_all, stop
 from test_casebase import GOOD as GOOD_CASE
@@ -63,6 +65,19 @@ def test_a_reset_request_the_simulator_cannot_honour_is_refused_with_the_reason_
     trial = states[-1][1].trial
     assert probe.call(ResetTrial, "/simulator/reset_trial", ResetTrial.Request(use_seed=True, seed=MAX_SEED)).success
     probe.spin_until(lambda: states[-1][1].trial > trial, 60, "the trial the good request started")
+    assert sim.poll() is None
+
+
+def test_requests_after_max_trials_are_played_are_refused_with_the_reason(spawn, probe):
+    # No tick comes once max_trials are played: a reset, pause or resume answered success:true did nothing.
+    sim = spawn(*simulator_argv("mode:=realtime", "rate_hz:=400.0", "markers_hz:=0.0", "max_trials:=1"))
+    states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
+    probe.spin_until(lambda: any(msg.done for _, msg in states), 120, "the end of the only trial")
+    refusal = "refused: max_trials (1) trials are played; raise max_trials first for another trial"
+    assert probe.call(ResetTrial, "/simulator/reset_trial", ResetTrial.Request()).message == refusal
+    for service in ("/simulator/resume", "/simulator/pause"):
+        answer = probe.call(Trigger, service, Trigger.Request())
+        assert not answer.success and answer.message == refusal, (service, answer)
     assert sim.poll() is None
 
 
@@ -319,17 +334,27 @@ def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
     long_int.write_text("/**:\n  ros__parameters:\n    rate_hz: " + "1" * 5000 + "\n")
     scalar.write_text("42\n")
     sequence.write_text("- 1\n- 2\n")
+    no_parameters, typo = tmp_path / "no_parameters.yaml", tmp_path / "typo.yaml"
+    no_parameters.write_text("/simulator:\n  rate_hz: 5.0\n")
+    typo.write_text("/simulater:\n  ros__parameters:\n    rate_hz: 5.0\n")
     cases = [
+        # Probe of issue 12, round 4: a section without ros__parameters (rcl logged a line of its own first),
+        # a file no section of which applies to the node (rcl ignored it), a wrongly typed value rclpy declares.
+        ([*simulator_argv(), "--params-file", str(no_parameters)],
+         f"simulator: --params-file {no_parameters}: /simulator/rate_hz = 5.0 is not allowed: expected a mapping holding ros__parameters"),
+        ([*simulator_argv(), "--params-file", str(typo)],
+         f"simulator: --params-file {typo}: no section applies to node /simulator (sections: /simulater)"),
+        (simulator_argv("use_sim_time:=1"), "simulator: "),
         (simulator_argv("rate_hx:=5.0"), "simulator: rate_hx is not a parameter of /simulator (given at start-up, in -p or a "
                                          "params file); did you mean 'rate_hz'?"),
         ([*simulator_argv(), "--params-file", str(tmp_path / "missing.yaml")],
          f"simulator: --params-file {tmp_path / 'missing.yaml'}: cannot read it (No such file or directory)"),
         ([*simulator_argv(), "--params-file", str(malformed)],
-         f"simulator: --params-file {malformed}: not YAML: while parsing a flow node expected the node content"),
+         f"simulator: --params-file {malformed}: not valid YAML at line 2, column 1"),
         ([*simulator_argv(), "--params-file", str(tmp_path)], f"simulator: --params-file {tmp_path}: is a directory"),
         # Probe of issue 12, round 3: YAML that parses into nothing usable, or into no mapping of nodes.
-        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: not YAML: nested too deeply"),
-        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not YAML: Exceeds the limit"),
+        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: not valid YAML: nested too deeply"),
+        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not valid YAML: Exceeds the limit"),
         ([*simulator_argv(), "--params-file", str(scalar)],
          f"simulator: --params-file {scalar}: the top level must be a mapping of node names to their ros__parameters, got a int"),
         ([*simulator_argv(), "--params-file", str(sequence)],
@@ -356,15 +381,18 @@ def test_ctrl_c_while_a_large_case_file_loads_stops_the_service_with_one_line(sp
     assert node.returncode == 130 and output.strip().splitlines() == ["retrieval: interrupted while starting"], output
 
 
-@pytest.mark.parametrize("kind", ["malformed_params", "unknown_parameter", "use_sim_time"])
+@pytest.mark.parametrize("kind", ["malformed_params", "unknown_parameter", "use_sim_time", "no_such_node"])
 def test_a_params_file_a_node_refuses_stops_the_launcher_with_that_line(launch, tmp_path, kind):
     params = tmp_path / "extra.yaml"
     option, text, expected = {
-        "malformed_params": ("--learner-params", "a: [\n", f"cbharl-launch: learner: --params-file {params}: not YAML"),
+        "malformed_params": ("--learner-params", "a: [\n", f"cbharl-launch: --learner-params {params}: not valid YAML"),
         # Both learners refuse it; whichever says so first is the one quoted.
         "unknown_parameter": ("--learner-params", "/**:\n  ros__parameters:\n    alpah: 0.5\n",
                               re.compile(r"cbharl-launch: learner: alpah is not a parameter of /attacker[12]/learner")),
         "use_sim_time": ("--sim-params", "/**:\n  ros__parameters:\n    use_sim_time: true\n", f"cbharl-launch: simulator: {SIM_TIME_REFUSAL}"),
+        # rcl ignored a section for a node that does not exist without a word.
+        "no_such_node": ("--learner-params", "/attacker3/learner:\n  ros__parameters:\n    alpha: 0.9\n",
+                         f"cbharl-launch: --learner-params {params}: section /attacker3/learner applies to none of the nodes"),
     }[kind]  # fmt: skip
     params.write_text(text)
     run = launch(tmp_path / "out", "--algorithm", "q", "--trials", "5", "--quiet", option, str(params), dom=domain(6))
@@ -392,6 +420,29 @@ def test_positions_far_off_the_field_in_a_retrieval_request_are_refused_with_the
     far.ball.x = 1.0e6
     answer = ask(probe, far, 0)
     assert not answer.found and answer.reason == "malformed state: ball.x is 1e+06 m, off the field (|x| <= 4 m: the carpet and 1 m)"
+    assert ask(probe, state_at_case(0), 0).found and node.poll() is None
+
+
+def test_every_float_field_of_a_retrieval_request_is_checked(spawn, probe):
+    node = spawn(*node_argv(RETRIEVAL))
+    bad = {
+        "robots[0].heading is 1e+300 rad": lambda s: setattr(s.robots[0], "heading", 1e300),
+        "ball_velocity is (1e+308, 0, 0) m/s": lambda s: setattr(s.ball_velocity, "x", 1e308),
+        "dt is nan, not a finite number": lambda s: setattr(s, "dt", math.nan),
+        "dt is 0 s, expected 0.005 to 0.05 s": lambda s: setattr(s, "dt", 0.0),
+        "ball.z is 1e+09 m": lambda s: setattr(s.ball, "z", 1e9),
+        "robots[2].position.z is inf, not a finite number": lambda s: setattr(s.robots[2].position, "z", math.inf),
+        "trial_return is 1e+200": lambda s: setattr(s, "trial_return", 1e200),
+    }
+    for reason, spoil in bad.items():
+        state = state_at_case(0)
+        spoil(state)
+        answer = ask(probe, state, 0)
+        assert not answer.found and answer.reason.startswith(f"malformed state: {reason}"), (reason, answer.reason)
+    state = state_at_case(0)
+    state.robots[0].must_decide, state.robots[0].decision_step = True, 2**32 - 1
+    answer = ask(probe, state, 0)
+    assert not answer.found and "robots[0].decision_step is 4294967295, expected at most step" in answer.reason, answer.reason
     assert ask(probe, state_at_case(0), 0).found and node.poll() is None
 
 

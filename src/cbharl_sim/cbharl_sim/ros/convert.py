@@ -14,16 +14,26 @@ from builtin_interfaces.msg import Time
 from cbharl_msgs.msg import FieldState, RobotState, TrialResult
 from geometry_msgs.msg import Point, Vector3
 
-from cbharl_sim.config import FIELD
+from cbharl_sim.config import FIELD, SimConfig
+from cbharl_sim.settings import describe
 from cbharl_sim.soccer import FieldArrays, Observation
-from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, N_ROBOTS, ROBOT_NAMES, Outcome, Team
+from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, N_ROBOTS, OUTCOME_REWARD, ROBOT_NAMES, Outcome, Team
 
 FRAME_ID = "field"
 #: [m] how far beyond the carpet's edge a position may lie: robots stay on the carpet and the
 #: ball leaves it only by a tick's roll after it crossed a line (the trial ends there), so a
 #: position beyond this describes no field.
 OFF_CARPET_MARGIN = 1.0
-_LIMITS = {"x": FIELD.carpet_half_length + OFF_CARPET_MARGIN, "y": FIELD.carpet_half_width + OFF_CARPET_MARGIN}
+_LIMITS = {"x": FIELD.carpet_half_length + OFF_CARPET_MARGIN, "y": FIELD.carpet_half_width + OFF_CARPET_MARGIN,
+           "z": OFF_CARPET_MARGIN}  # fmt: skip
+#: [m/s] the fastest ball a state may hold: 3 times the highest speed setting allows (a kick's noise is far less).
+MAX_BALL_SPEED = 3 * max(spec.high for spec in describe(SimConfig) if spec.name.endswith("_speed"))
+#: [rad] the largest heading magnitude: any angle wraps into it, and float64 still resolves 1e-9 rad there.
+MAX_HEADING = 1e6
+#: [s] the tick lengths the simulator allows (setting dt).
+_DT = next(spec for spec in describe(SimConfig) if spec.name == "dt")
+#: the largest |trial_return|: the team is rewarded only at a trial's end.
+MAX_TRIAL_RETURN = max(abs(r) for r in OUTCOME_REWARD.values())
 
 
 class MalformedState(ValueError):
@@ -90,13 +100,35 @@ def _finite(value: float, what: str) -> float:
     return value
 
 
-def _coordinate(value: float, what: str) -> float:
-    """A finite coordinate (``what`` ends in ``.x`` or ``.y``) no further off the carpet than ``OFF_CARPET_MARGIN``."""
+def _bounded(value: float, what: str, limit: float, unit: str, allowed: str) -> float:
+    """A finite ``value`` with ``|value| <= limit``; else :class:`MalformedState` naming ``what``, the value and ``allowed``."""
     _finite(value, what)
-    limit = _LIMITS[what[-1]]
     if abs(value) > limit:
-        raise MalformedState(f"{what} is {value:g} m, off the field (|{what[-1]}| <= {limit:g} m: the carpet and {OFF_CARPET_MARGIN:g} m)")
+        raise MalformedState(f"{what} is {value:g}{unit}, {allowed}")
     return value
+
+
+def _coordinate(value: float, what: str) -> float:
+    """A finite coordinate (``what`` ends in ``.x``, ``.y`` or ``.z``) no further off the carpet than ``OFF_CARPET_MARGIN``."""
+    axis, limit = what[-1], _LIMITS[what[-1]]
+    extent = f"the carpet and {OFF_CARPET_MARGIN:g} m" if axis != "z" else "the field is flat"
+    return _bounded(value, what, limit, " m", f"off the field (|{axis}| <= {limit:g} m: {extent})")
+
+
+def _point(point, what: str) -> tuple[float, float]:
+    """The (x, y) of a position ``point``, each coordinate (z too) checked."""
+    _coordinate(point.z, f"{what}.z")
+    return _coordinate(point.x, f"{what}.x"), _coordinate(point.y, f"{what}.y")
+
+
+def _velocity(vector, what: str) -> tuple[float, float]:
+    """The (x, y) of a ball velocity, each component finite and the speed at most ``MAX_BALL_SPEED``."""
+    x, y, z = (_finite(getattr(vector, axis), f"{what}.{axis}") for axis in "xyz")
+    speed = math.hypot(x, y, z)
+    if speed > MAX_BALL_SPEED:
+        raise MalformedState(f"{what} is ({x:g}, {y:g}, {z:g}) m/s, a speed of {speed:g} m/s "
+                             f"(at most {MAX_BALL_SPEED:g} m/s: 3 times the fastest speed setting)")  # fmt: skip
+    return x, y
 
 
 def observation_from_msg(msg: FieldState) -> Observation:
@@ -109,23 +141,23 @@ def observation_from_msg(msg: FieldState) -> Observation:
         raise MalformedState(f"ball_holder is {msg.ball_holder}, expected -1, 0 or 1 (only attackers hold the ball)")
     if msg.outcome not in set(Outcome):
         raise MalformedState(f"outcome is {msg.outcome}, not an Outcome")
+    _finite(msg.dt, "dt")
+    if not _DT.low <= msg.dt <= _DT.high:
+        raise MalformedState(f"dt is {msg.dt:g} s, expected {_DT.low:g} to {_DT.high:g} s (the simulator's setting dt)")
     pos = np.zeros((1, N_ROBOTS, 2))
     heading = np.zeros((1, N_ROBOTS))
     for r, robot in enumerate(msg.robots):
-        pos[0, r] = (
-            _coordinate(robot.position.x, f"robots[{r}].position.x"),
-            _coordinate(robot.position.y, f"robots[{r}].position.y"),
-        )
-        heading[0, r] = _finite(robot.heading, f"robots[{r}].heading")
+        pos[0, r] = _point(robot.position, f"robots[{r}].position")
+        heading[0, r] = _bounded(robot.heading, f"robots[{r}].heading", MAX_HEADING, " rad", f"expected |heading| <= {MAX_HEADING:g} rad")
     attackers = msg.robots[:2]
     for r, robot in enumerate(attackers):
         if robot.action != ACTION_NONE and robot.action >= N_ACTIONS:
             raise MalformedState(f"robots[{r}].action is {robot.action}, not an action")
+        if robot.must_decide and robot.decision_step > msg.step:  # a robot never started waiting after the state's step
+            raise MalformedState(f"robots[{r}].decision_step is {robot.decision_step}, expected at most step ({msg.step})")
     return Observation(
-        ball=np.array([[_coordinate(msg.ball.x, "ball.x"), _coordinate(msg.ball.y, "ball.y")]]),
-        ball_vel=np.array(
-            [[_finite(msg.ball_velocity.x, "ball_velocity.x"), _finite(msg.ball_velocity.y, "ball_velocity.y")]]
-        ),
+        ball=np.array([_point(msg.ball, "ball")]),
+        ball_vel=np.array([_velocity(msg.ball_velocity, "ball_velocity")]),
         pos=pos,
         heading=heading,
         holder=np.array([msg.ball_holder], dtype=np.int64),
@@ -136,6 +168,7 @@ def observation_from_msg(msg: FieldState) -> Observation:
         trial=np.array([msg.trial], dtype=np.int64),
         step=np.array([msg.step], dtype=np.int64),
         outcome=np.array([msg.outcome], dtype=np.int64),
-        trial_return=np.array([_finite(msg.trial_return, "trial_return")]),
+        trial_return=np.array([_bounded(msg.trial_return, "trial_return", MAX_TRIAL_RETURN, "",
+                                        f"expected |trial_return| <= {MAX_TRIAL_RETURN:g} (rewards come at a trial's end)")]),
         done=np.array([msg.done], dtype=bool),
     )
