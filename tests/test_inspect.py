@@ -84,4 +84,4 @@ def test_call_refuses_a_yaml_alias():
         capture_output=True, text=True, timeout=120,
     )
     assert result.returncode == 1
-    assert "request: not valid YAML at line 1, column 20: alias *x is not allowed" in result.stderr, result.stderr
+    assert "request: not valid YAML at line 1, column 21: alias *x is not allowed" in result.stderr, result.stderr
