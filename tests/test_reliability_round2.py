@@ -334,16 +334,13 @@ def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
     long_int.write_text("/**:\n  ros__parameters:\n    rate_hz: " + "1" * 5000 + "\n")
     scalar.write_text("42\n")
     sequence.write_text("- 1\n- 2\n")
-    no_parameters, typo = tmp_path / "no_parameters.yaml", tmp_path / "typo.yaml"
+    no_parameters = tmp_path / "no_parameters.yaml"
     no_parameters.write_text("/simulator:\n  rate_hz: 5.0\n")
-    typo.write_text("/simulater:\n  ros__parameters:\n    rate_hz: 5.0\n")
     cases = [
         # Probe of issue 12, round 4: a section without ros__parameters (rcl logged a line of its own first),
-        # a file no section of which applies to the node (rcl ignored it), a wrongly typed value rclpy declares.
+        # a wrongly typed value of a parameter rclpy declares itself.
         ([*simulator_argv(), "--params-file", str(no_parameters)],
          f"simulator: --params-file {no_parameters}: /simulator/rate_hz = 5.0 is not allowed: expected a mapping holding ros__parameters"),
-        ([*simulator_argv(), "--params-file", str(typo)],
-         f"simulator: --params-file {typo}: no section applies to node /simulator (sections: /simulater)"),
         (simulator_argv("use_sim_time:=1"), "simulator: "),
         (simulator_argv("rate_hx:=5.0"), "simulator: rate_hx is not a parameter of /simulator (given at start-up, in -p or a "
                                          "params file); did you mean 'rate_hz'?"),
@@ -365,6 +362,16 @@ def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
         # (A node that starts before its undeclared parameter is found has logged its start-up line.)
         refusals = [line for line in (result.stdout + result.stderr).strip().splitlines() if not line.startswith("[INFO]")]
         assert result.returncode == 2 and len(refusals) == 1 and refusals[0].startswith(expected), (result.returncode, result.stderr)
+
+
+def test_a_params_file_no_section_of_which_applies_to_the_node_is_said(spawn, tmp_path):
+    """rcl ignores it without a word (a typo: /simulater); the node warns and runs (one file may serve several nodes)."""
+    typo = tmp_path / "typo.yaml"
+    typo.write_text("/simulater:\n  ros__parameters:\n    rate_hz: 5.0\n")
+    sim = spawn(*simulator_argv(), "--params-file", str(typo))
+    wait_for_line(sim, re.compile(rf"WARN.*--params-file {re.escape(str(typo))}: no section applies to node /simulator "
+                                  r"\(sections: /simulater\); its values are not used here"), 120)  # fmt: skip
+    assert sim.poll() is None
 
 
 @pytest.mark.parametrize("inherited", ["sigint_default", "sigint_ignored"])

@@ -88,13 +88,18 @@ def check_params_files(argv: list[str]) -> dict[str, list[str]]:
         raise SettingError(f"--params-file {err}") from None
 
 
-def check_sections_apply(sections: dict[str, list[str]], node: Node) -> None:
-    """Raise :class:`SettingError` for a params file none of whose sections applies to ``node`` (rcl ignores it)."""
+def warn_unused_sections(sections: dict[str, list[str]], node: Node) -> None:
+    """Warn (one line each) of a params file none of whose sections applies to ``node``: rcl ignores it silently.
+
+    Not a refusal: one file may hold the sections of several nodes and be given to each
+    (the launcher gives ``--learner-params`` to both learners, and checks every section
+    applies to one of them).
+    """
     fqn = node.get_fully_qualified_name()
     for path, keys in sections.items():
         if keys and not any(applies(key, fqn) for key in keys):
-            raise SettingError(f"--params-file {path}: no section applies to node {fqn} (sections: {', '.join(keys[:5])}); "
-                               f"expected {fqn}, /** or a pattern matching it")  # fmt: skip
+            node.get_logger().warn(f"--params-file {path}: no section applies to node {fqn} (sections: {', '.join(keys[:5])}); "
+                                   f"its values are not used here (a section applies as {fqn}, /** or a pattern matching it)")  # fmt: skip
 
 
 def check_overrides(node: Node) -> None:
@@ -169,7 +174,7 @@ def run_node(
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
         executor_kind = ParameterBinding(node, NodeSettings).value.executor
-        check_sections_apply(sections, node)
+        warn_unused_sections(sections, node)
         check_overrides(node)
         executor = make_executor(executor_kind, node.context)
         install_signal_handlers(SignalHandlerOptions.ALL)  # Ctrl-C from now on also wakes and ends the spin
