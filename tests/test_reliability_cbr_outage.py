@@ -68,7 +68,9 @@ def test_realtime_learners_decide_without_cases_within_the_timeout_and_use_cases
 
     # The service hangs, then goes away.
     os.kill(service.pid, signal.SIGSTOP)
-    hung_trial, outage_diagnostics = states[-1][1].trial, len(diagnostics)
+    # The probe's last state may lag the simulator's (it can have begun the next trial, which the service then still
+    # answered): the trials counted as played while it hangs start one later.
+    hung_trial, outage_diagnostics = states[-1][1].trial + 1, len(diagnostics)
     probe.spin_until(lambda: trials_after(stats, hung_trial), DEADLINE, "a trial played while the service hangs")
     stop(service, signal.SIGKILL)  # gone while hung: resumed first, it could answer a few states on its way out
     gone_trial = states[-1][1].trial
