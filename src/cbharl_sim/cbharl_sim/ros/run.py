@@ -195,6 +195,11 @@ def run_node(
         spin(node, executor, executor_kind)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down while a callback ran (a publish on the invalid context,
+        # a take on a destroyed subscription): rclpy raises then; that is the shutdown, not an error.
+        if node.context.ok():
+            raise
     finally:
         try:
             if before_destroy is not None:
