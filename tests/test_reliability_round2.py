@@ -374,6 +374,33 @@ def test_a_params_file_no_section_of_which_applies_to_the_node_is_said(spawn, tm
     assert sim.poll() is None
 
 
+STOPPED_IN_A_CALLBACK = """
+from std_msgs.msg import Empty
+from rclpy.node import Node
+from cbharl_sim.ros.run import run_node
+
+class Stopped(Node):
+    def __init__(self):
+        super().__init__("probe12b_stopped")
+        self.pub = self.create_publisher(Empty, "probe12b", 1)
+        self.create_timer(0.05, self.tick)
+
+    def tick(self):
+        self.context.try_shutdown()  # what rclpy's SIGINT/SIGTERM handler does, here inside a callback
+        self.pub.publish(Empty())
+
+run_node("probe12b", Stopped, before_destroy=lambda node: print("before_destroy ran"))
+"""
+
+
+def test_a_context_shut_down_inside_a_callback_is_a_clean_stop():
+    """rclpy raises then (a publish on the invalid context: RCLError; a take on a destroyed subscription: RuntimeError);
+    a learner stopped so by SIGINT or SIGTERM printed a traceback and exited 1 (its statistics of the trial lost)."""
+    result = subprocess.run([sys.executable, "-c", STOPPED_IN_A_CALLBACK], capture_output=True, text=True, timeout=90)
+    assert "Traceback" not in result.stderr and result.returncode == 0, (result.returncode, result.stderr[-2000:])
+    assert "before_destroy ran" in result.stdout
+
+
 @pytest.mark.parametrize("inherited", ["sigint_default", "sigint_ignored"])
 def test_ctrl_c_while_a_large_case_file_loads_stops_the_service_with_one_line(spawn, tmp_path, inherited):
     """Also when the node inherits SIGINT ignored (``nohup make test &``, a script's background job)."""
