@@ -136,3 +136,22 @@ def test_a_corrupt_checkpoint_stops_the_learner_with_one_line_and_is_not_touched
     lines = result.stderr.strip().splitlines()
     assert lines == [f"learner: checkpoint {path}: corrupt (sha256 of the payload does not match the header)"], lines
     assert path.read_bytes() == before
+
+
+def test_a_learner_config_changed_at_runtime_is_in_its_checkpoint_at_once(spawn, probe, tmp_path):
+    """Not only at the next periodic save: a learner killed before it would be respawned with the old config."""
+    spawn(*simulator_argv("mode:=lockstep", f"seed:={SEED}"))
+    spawn(*learner_argv("attacker1", "algorithm:=q", "mode:=lockstep", f"seed:={SEED}", f"checkpoint_dir:={tmp_path}",
+                        "checkpoint_every:=1000"))  # fmt: skip
+    spawn(*learner_argv("attacker2", "algorithm:=q", "mode:=lockstep", f"seed:={SEED}"))
+    probe.spin_until(lambda: probe.node.count_subscribers(graph.FIELD_STATE) >= 2, 60, "the learners")
+    assert probe.set_parameter("/attacker1/learner", "alpha", 0.3).successful
+    path = tmp_path / "attacker1.ckpt"
+
+    def saved_alpha() -> float | None:
+        if not path.exists():
+            return None
+        return checkpoint.load(path, algorithm="q", seed=SEED, session=0, robot=0).config.alpha
+
+    probe.spin_until(lambda: saved_alpha() == 0.3, 60, "the checkpoint with alpha 0.3")
+

@@ -192,6 +192,10 @@ class LearnerNode(Node):
         if self._agent.learner is not None:
             self._agent.learner.tables.config = config
         self._agent.config = config
+        # A checkpoint records the config in force: saved now, a learner killed before its next periodic save
+        # is respawned with the change, not with the config of its last save.
+        if self._settings.value.checkpoint_every:
+            self.save_checkpoint()
 
     # ------------------------------------------------------------ messages in
     def _on_own_stats(self, _msg: LearningStats, info) -> None:
