@@ -473,11 +473,18 @@ def test_learners_carry_on_through_a_simulator_restart(runs):
     assert len(back) == 1 and back[0] >= SIM_KILL_AFTER, trials
     rows = list(csv.DictReader((run.out / "trials.csv").open()))
     assert len(rows) == SIM_RESTART_TRIALS
+    # The launcher says the numbering starts again, in the first row of the new simulator and in run.json.
+    again = [k for k in range(1, len(rows)) if int(rows[k]["trial"]) < int(rows[k - 1]["trial"])]
+    noted = [k for k, row in enumerate(rows) if "the simulator was respawned before this trial" in row["notes"]]
+    assert len(again) == 1 and noted == again, (again, noted)
+    warnings = json.loads((run.out / "run.json").read_text())["warnings"]
+    assert any(w.startswith(f"the simulator is respawned after {again[0]} trials: ") for w in warnings), warnings
     for robot in (0, 1):
         log = (run.out / "logs" / f"learner_attacker{robot + 1}.log").read_text()
         assert "went back to 0" in log, log[-2000:]
-        # One trial was cut short by the restart (no terminal update); every other one was learned.
-        assert load_checkpoint(run, robot, "cbhaql").trials in (SIM_RESTART_TRIALS - 1, SIM_RESTART_TRIALS)
+        # One trial was cut short by the restart (no terminal update); every other one was learned. Or the killed
+        # simulator's last trial reached the learners but not the launcher, which had the new one play one more.
+        assert load_checkpoint(run, robot, "cbhaql").trials in (SIM_RESTART_TRIALS - 1, SIM_RESTART_TRIALS, SIM_RESTART_TRIALS + 1)
 
 
 def test_the_launchers_nodes_keep_dds_on_loopback_by_default(runs):

@@ -353,6 +353,7 @@ class Launcher:
         self.expected_nodes: collections.Counter = collections.Counter()  # node name -> processes of it started
         self.names_checked = 0.0
         self.respawned_at: list[list[int]] = [[] for _ in range(N_ATTACKERS)]  # per learner: results played at each respawn
+        self.sim_restarted_at: list[int] = []  # results played at each respawn of the simulator
         self.warnings: list[str] = []  # said again at the end, and kept in run.json
         self.in_force: dict[str, dict[str, dict]] = {}  # node -> settings class name -> the values it runs with (it said)
 
@@ -510,6 +511,12 @@ class Launcher:
                         continue
                     spec.params["max_trials"] = left
                     self.sim_trials, self.sim_done = left, False
+                    self.sim_restarted_at.append(len(self.rows))
+                    warning = (f"the simulator is respawned after {len(self.rows)} trials: a new simulator numbers its trials "
+                               "from 0 again and draws from the start of the run's random streams (the first trials' start "
+                               "positions replay), with the parameters it was started with (changes made at runtime are lost)")  # fmt: skip
+                    self.warnings.append(warning)
+                    what += "; " + warning
                 self.say(f"{what}; respawning it ({child.respawns} of {self.args.max_respawns})")
                 self.start(spec)
                 continue
@@ -704,6 +711,9 @@ class Launcher:
         (a restarted simulator plays trial numbers again).
         """
         rows = [dict(row, notes="") for row in self.rows]
+        for index in self.sim_restarted_at:
+            if index < len(rows):
+                rows[index]["notes"] = "the simulator was respawned before this trial: its trial numbers start again at 0"
         for r in range(N_ATTACKERS):
             name = ROBOT_NAMES[r]
             by_key = {}
