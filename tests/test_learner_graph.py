@@ -484,7 +484,10 @@ def test_learners_carry_on_through_a_simulator_restart(runs):
         assert "went back to 0" in log, log[-2000:]
         # One trial was cut short by the restart (no terminal update); every other one was learned. Or the killed
         # simulator's last trial reached the learners but not the launcher, which had the new one play one more.
-        assert load_checkpoint(run, robot, "cbhaql").trials in (SIM_RESTART_TRIALS - 1, SIM_RESTART_TRIALS, SIM_RESTART_TRIALS + 1)
+        learned = load_checkpoint(run, robot, "cbhaql").trials
+        assert learned in (SIM_RESTART_TRIALS - 1, SIM_RESTART_TRIALS, SIM_RESTART_TRIALS + 1)
+        if learned > SIM_RESTART_TRIALS:  # and the launcher says so
+            assert f"learner_attacker{robot + 1}'s table holds {learned} trials, 1 more than the {SIM_RESTART_TRIALS}" in run.output
 
 
 def test_the_launchers_nodes_keep_dds_on_loopback_by_default(runs):

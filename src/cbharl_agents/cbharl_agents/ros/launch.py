@@ -580,6 +580,9 @@ class Launcher:
             elif trials < len(self.rows):
                 self.warnings.append(f"{name}'s table holds {trials} of the {len(self.rows)} trials played: the others ended "
                                      "while it was down, or after its last checkpoint before it died")  # fmt: skip
+            elif trials > len(self.rows):
+                self.warnings.append(f"{name}'s table holds {trials} trials, {trials - len(self.rows)} more than the "
+                                     f"{len(self.rows)} in trials.csv: a simulator that died ended them, its results lost")  # fmt: skip
 
     def check_names(self, force: bool = False) -> None:
         """Before the first trial: refuse to run beside another graph whose nodes have this graph's names."""
