@@ -35,7 +35,7 @@ from scipy.stats import qmc
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
-    sys.path.insert(0, str(REPO / "src" / package))
+    sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
 from cbharl_agents.teams import make_team, play  # noqa: E402
 from cbharl_cbr.casebase import default_case_file, load_case_base  # noqa: E402

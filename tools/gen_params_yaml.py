@@ -13,7 +13,7 @@ import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
-    sys.path.insert(0, str(REPO / "src" / package))
+    sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
 from cbharl_agents.agent import LearnerNodeSettings  # noqa: E402
 from cbharl_agents.learner import LearnerConfig  # noqa: E402

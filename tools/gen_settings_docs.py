@@ -26,7 +26,7 @@ import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
-    sys.path.insert(0, str(REPO / "src" / package))
+    sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
 from cbharl_sim.files import atomic_write_text  # noqa: E402
 from cbharl_sim.settings import SettingSpec, describe  # noqa: E402

@@ -26,7 +26,7 @@ import sys
 import yaml
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "src" / "cbharl_sim"))
+sys.path.append(str(REPO / "src" / "cbharl_sim"))  # the source tree, unless the workspace provides it
 
 from cbharl_sim.files import atomic_write_text  # noqa: E402
 
