@@ -264,7 +264,7 @@ def test_a_second_graph_in_the_same_domain_is_refused_naming_the_nodes(launch, t
         first = launch(tmp_path / "first", "--algorithm", "q", "--trials", "100000", dom=dom)
         probe.spin_until(lambda: len(results) >= 3, LAUNCH_TIMEOUT, "the first graph's trials")
         second = launch(tmp_path / "second", "--algorithm", "q", "--trials", "10", "--quiet", dom=dom)
-        assert second.wait() == 2
+        assert second.wait() == 2, second.output
         # It names the nodes of its graph it has discovered by then (under load, discovery may not have found all).
         name = r"(?:/launcher|/simulator|/attacker1/learner|/attacker2/learner)"
         assert len(second.lines) == 1 and re.fullmatch(

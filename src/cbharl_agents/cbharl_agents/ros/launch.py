@@ -82,6 +82,8 @@ STATS_TIMEOUT = 10.0  # [s] after the last trial result, for the learners' last 
 MAX_RESPAWNS = 5  # per node, unless --max-respawns
 RESPAWN_CHECKPOINT_EVERY = 1  # trials: --respawn's --checkpoint-every unless given, so that a respawned learner loses nothing
 DISCOVERY_WAIT = 1.0  # [s] for the nodes already in the domain to be seen, before any node is started
+DISCOVERY_QUIET = 0.5  # [s] ... and then until no new one has been seen for this long
+DISCOVERY_WAIT_MAX = 5.0  # [s] ... but at most this long
 NAMES_CHECK_PERIOD = 0.25  # [s] until the first trial: another graph's nodes are looked for this often
 PARAMETERS_TIMEOUT = 10.0  # [s] for the nodes to tell their parameters, before the first trial
 NODE_SETTINGS = {  # node -> the settings dataclasses it declares as parameters
@@ -665,6 +667,25 @@ class Launcher:
         rclpy.spin_once(self.node, timeout_sec=seconds)
         self.check_names()
 
+    def await_discovery(self) -> None:
+        """Let the nodes already in this domain be seen before one of this graph starts.
+
+        At least DISCOVERY_WAIT, then until none has appeared for DISCOVERY_QUIET (at most
+        DISCOVERY_WAIT_MAX): on a machine another graph keeps busy, their announcements
+        come late and in bursts, and a second graph started among them would cross-talk.
+        """
+        start = changed = time.monotonic()
+        seen = set(self.node.get_node_names_and_namespaces())
+        while not self.interrupted:
+            now = time.monotonic()
+            if now - start >= DISCOVERY_WAIT_MAX or (now - start >= DISCOVERY_WAIT and now - changed >= DISCOVERY_QUIET):
+                return
+            self.spin(0.05)
+            names = set(self.node.get_node_names_and_namespaces())
+            if names - seen:
+                seen |= names
+                changed = time.monotonic()
+
     def spin_for(self, seconds: float) -> None:
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline and not self.interrupted:
@@ -797,7 +818,7 @@ class Launcher:
         signal.signal(signal.SIGINT, self.on_signal)
         signal.signal(signal.SIGTERM, self.on_signal)
         self.make_node()
-        self.spin_for(DISCOVERY_WAIT)  # the nodes already in this domain, before one of this graph starts
+        self.await_discovery()
         self.check_names(force=True)
         load_plotting()
         self.commit = git_commit()
