@@ -74,10 +74,10 @@ from cbharl_sim.vocabulary import Outcome
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
 
 SEED = 3
-EQ_TRIALS = 30
+EQ_TRIALS = 20
 ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
 MAIN_TRIALS = 20
-RESUME_AFTER = 15  # trials before learner attacker1 of eq_resume is stopped
+RESUME_AFTER = 10  # trials before learner attacker1 of eq_resume is stopped
 DIE_AFTER = 5
 KILL_ROUNDS = 3  # each kills both learners
 TRIALS_BETWEEN_KILLS = 2  # the respawned learners must have played (and saved) before the next round

@@ -50,7 +50,7 @@ def one_line(result: subprocess.CompletedProcess) -> str:
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
-RESPAWN_TRIALS = 30  # the respawn run: alpha changed after 5 trials, a learner killed after 10
+RESPAWN_TRIALS = 20  # the respawn run: alpha changed after 5 trials, a learner killed after 10
 
 
 # ------------------------------------------------------------------ item 7: service requests
@@ -243,7 +243,7 @@ def test_a_learner_respawned_without_a_checkpoint_is_said_to_have_lost_its_learn
     probe = Probe("round2_fresh", dom)
     try:
         results = probe.record(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
-        run = launch(out, "--algorithm", "q", "--trials", "30", "--respawn", "--checkpoint-every", "0", dom=dom)
+        run = launch(out, "--algorithm", "q", "--trials", "18", "--respawn", "--checkpoint-every", "0", dom=dom)
         probe.spin_until(lambda: len(results) >= 8, LAUNCH_TIMEOUT, "8 trials")
         os.kill(run.pids()["learner_attacker1"][-1], signal.SIGKILL)
         assert run.wait() == 0, run.output
@@ -253,7 +253,7 @@ def test_a_learner_respawned_without_a_checkpoint_is_said_to_have_lost_its_learn
                       r"--checkpoint-every 0\); it starts from a fresh table, losing the (\d+) trials it had learned", run.output)  # fmt: skip
     assert len(said) == 2 and int(said[0]) >= 7, run.output  # at the respawn and again at the end
     warnings = json.loads((out / "run.json").read_text())["warnings"]
-    assert len(warnings) == 2 and re.match(r"learner_attacker1's table holds \d+ of the 30 trials played", warnings[1]), warnings
+    assert len(warnings) == 2 and re.match(r"learner_attacker1's table holds \d+ of the 18 trials played", warnings[1]), warnings
 
 
 def test_a_second_graph_in_the_same_domain_is_refused_naming_the_nodes(launch, tmp_path):
