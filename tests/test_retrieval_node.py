@@ -46,6 +46,17 @@ def state_at_case(index: int, trial: int = 0, step: int = 0):
 
 
 def ask(probe: Probe, msg, robot: int) -> RetrieveCase.Response:
+    """The service's answer to ``msg`` for ``robot``.
+
+    A question changes the service's case tracker, so it is not asked twice; but Fast DDS can
+    drop the answer to a call made just after discovery. So the first call of each probe is
+    a question the service refuses without a change (robot 255), asked again until answered.
+    """
+    if not getattr(probe, "retrieval_answers_reach_it", False):
+        refused = probe.call(RetrieveCase, graph.RETRIEVE_CASE, RetrieveCase.Request(state=msg, robot_id=255), timeout=60,
+                             resend_every=2.0)  # fmt: skip
+        assert not refused.found, refused
+        probe.retrieval_answers_reach_it = True
     return probe.call(RetrieveCase, graph.RETRIEVE_CASE, RetrieveCase.Request(state=msg, robot_id=robot), timeout=60)
 
 
