@@ -130,7 +130,7 @@ class SimulatorNode(Node):
         self._tick_intervals = 0
         self._late_ticks = 0
         self._longest_tick_interval = 0.0
-        self._recent_intervals: collections.deque[float] = collections.deque()  # realtime: the last TIMING_WINDOW s
+        self._recent_intervals: collections.deque[float]  # realtime: the last TIMING_WINDOW s (set with the timers)
 
         self._state_pub = self.create_publisher(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
         self._result_pub = self.create_publisher(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
@@ -230,10 +230,15 @@ class SimulatorNode(Node):
             return f"refused: max_trials ({limit}) trials are played; raise max_trials first for another trial"
         return None
 
-    def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
+    def _refused_when_played_out(self, response) -> bool:
+        """Fill ``response`` with the refusal and say True if max_trials are played (no tick comes to honour it)."""
         refusal = self._played_out()
         if refusal:
             response.success, response.message = False, refusal
+        return refusal is not None
+
+    def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
+        if self._refused_when_played_out(response):
             return response
         if request.use_seed:
             try:
@@ -248,9 +253,7 @@ class SimulatorNode(Node):
         return response
 
     def _on_pause(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        refusal = self._played_out()
-        if refusal:
-            response.success, response.message = False, refusal
+        if self._refused_when_played_out(response):
             return response
         self._requests.append(("pause", True))
         response.success, response.message = True, "pausing at the next tick"
@@ -258,9 +261,7 @@ class SimulatorNode(Node):
         return response
 
     def _on_resume(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        refusal = self._played_out()
-        if refusal:
-            response.success, response.message = False, refusal
+        if self._refused_when_played_out(response):
             return response
         self._requests.append(("pause", False))
         response.success, response.message = True, "resuming at the next tick"
