@@ -256,6 +256,16 @@ def test_a_learner_respawned_without_a_checkpoint_is_said_to_have_lost_its_learn
     assert len(warnings) == 2 and re.match(r"learner_attacker1's table holds \d+ of the 18 trials played", warnings[1]), warnings
 
 
+def other_graph_refusal(dom: int) -> str:
+    """The launcher's one line when another graph is in its domain: it names the nodes of that graph it has
+    discovered by then or, if discovery has brought their topics and services before their names, those."""
+    name = r"(?:/launcher|/simulator|/attacker1/learner|/attacker2/learner)"
+    endpoint = r"(?:a simulator publishing /trial_result|a simulator serving /simulator/pause|a learner publishing /attacker[12]/learning_stats)"
+    seen = rf"(?:nodes named {name}(?:, {name})*|{endpoint}(?:, {endpoint})* \(nodes this launcher did not start\))"
+    return (rf"cbharl-launch: ROS_DOMAIN_ID {dom} already has {seen}: another graph runs there \(or one killed less than 20 s "
+            r"ago\); start this one with --namespace NS, or with another ROS_DOMAIN_ID\n")  # fmt: skip
+
+
 def test_a_second_graph_in_the_same_domain_is_refused_naming_the_nodes(launch, tmp_path):
     dom = domain(4)
     probe = Probe("round2_second", dom)
@@ -265,19 +275,34 @@ def test_a_second_graph_in_the_same_domain_is_refused_naming_the_nodes(launch, t
         probe.spin_until(lambda: len(results) >= 3, LAUNCH_TIMEOUT, "the first graph's trials")
         second = launch(tmp_path / "second", "--algorithm", "q", "--trials", "10", "--quiet", dom=dom)
         assert second.wait() == 2, second.output
-        # It names the nodes of its graph it has discovered by then (under load, discovery may not have found all).
-        name = r"(?:/launcher|/simulator|/attacker1/learner|/attacker2/learner)"
-        assert len(second.lines) == 1 and re.fullmatch(
-            rf"cbharl-launch: ROS_DOMAIN_ID {dom} already has nodes named {name}(?:, {name})*: another graph runs there "
-            r"\(or one killed less than 20 s ago\); start this one with --namespace NS, or with another ROS_DOMAIN_ID\n",
-            second.lines[0]), second.lines  # fmt: skip
+        assert len(second.lines) == 1 and re.fullmatch(other_graph_refusal(dom), second.lines[0]), second.lines
         seen = len(results)
         probe.spin_until(lambda: len(results) >= seen + 3, LAUNCH_TIMEOUT, "the first graph going on")
         assert first.proc.poll() is None
         os.killpg(first.proc.pid, signal.SIGINT)
-        assert first.wait() == 130
+        assert first.wait() == 130, first.output
     finally:
         probe.close()
+
+
+def test_a_simulator_known_only_by_its_topics_is_refused_and_never_paused(launch, tmp_path):
+    """Discovery can bring another graph's endpoints before its node names (seen under load): a node of
+    another name that publishes this graph's results and serves its pause is another simulator."""
+    dom = domain(8)
+    impostor = Probe("round2_impostor", dom)
+    try:
+        impostor.node.create_publisher(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
+        paused = []
+        impostor.node.create_service(Trigger, "/simulator/pause", lambda request, response: paused.append(1) or response)
+        run = launch(tmp_path / "out", "--algorithm", "q", "--trials", "5", "--quiet", dom=dom)
+        impostor.spin_until(lambda: run.proc.poll() is not None, LAUNCH_TIMEOUT, "the launcher to end")
+        assert run.wait() == 2 and len(run.lines) == 1 and re.fullmatch(
+            rf"cbharl-launch: ROS_DOMAIN_ID {dom} already has a simulator publishing /trial_result, a simulator serving "
+            r"/simulator/pause \(nodes this launcher did not start\): another graph runs there .*\n", run.lines[0]), run.output  # fmt: skip
+        assert not paused
+        assert not (tmp_path / "out" / "logs" / "simulator.log").exists()  # refused before it started a node
+    finally:
+        impostor.close()
 
 
 def test_two_graphs_started_together_in_one_domain_do_not_both_run(launch, tmp_path):
@@ -303,7 +328,7 @@ def test_two_graphs_started_together_in_one_domain_do_not_both_run(launch, tmp_p
         probe.close()
     for run in runs:
         if run not in ran:
-            assert run.wait() == 2 and len(run.lines) == 1 and "already has nodes named /launcher" in run.lines[0], run.output
+            assert run.wait() == 2 and len(run.lines) == 1 and re.fullmatch(other_graph_refusal(dom), run.lines[0]), run.output
 
 
 def test_a_simulator_or_learner_that_sees_another_simulator_on_its_topics_says_so(spawn):

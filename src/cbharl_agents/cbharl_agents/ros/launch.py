@@ -345,7 +345,8 @@ class Launcher:
         self.node = None
         self.bar = None
         self.started = time.monotonic()
-        self.first_trial_time: float | None = None
+        self.first_trial_time: float | None = None  # of the first result after this graph was resumed
+        self.resumed = False  # this graph was told to play
         self.sim_trials = args.trials  # max_trials of the running simulator
         self.sim_done = False  # it played them all
         self.curve: bytes | None = None  # learning_curve.png, drawn while the nodes stop
@@ -586,11 +587,19 @@ class Launcher:
                 self.warnings.append(f"{name}'s table holds {trials} trials, {trials - len(self.rows)} more than the "
                                      f"{len(self.rows)} in trials.csv: a simulator that died ended them, its results lost")  # fmt: skip
 
-    def check_names(self, force: bool = False) -> None:
-        """Before the first trial: refuse to run beside another graph whose nodes have this graph's names."""
+    def check_other_graph(self, force: bool = False) -> None:
+        """Until this graph plays: refuse to run beside another graph with this graph's names.
+
+        Two kinds of sign, which discovery brings at different times: nodes with this graph's
+        node names, and publishers or servers of this graph's topics and services that this
+        launcher did not start (a simulator, a learner, a retrieval service). Its results can
+        come before its node's name: they must not end the check, only this graph's own can.
+        """
         now = time.monotonic()
         if not force and (not self.children or self.first_trial_time is not None or now - self.names_checked < NAMES_CHECK_PERIOD
                           or any(c.respawns for c in self.children.values())):  # fmt: skip
+            return
+        if self.failed:
             return
         self.names_checked = now
         present = collections.Counter(
@@ -598,10 +607,19 @@ class Launcher:
         )
         expected = self.expected_nodes + collections.Counter({f"{self.ns}/launcher": 1})
         taken = [name for name in node_names(self.ns, self.args.algorithm) if present[name] > expected[name]]
-        if taken:
+        started = set(self.children)
+        sim, retrieval = int("simulator" in started), int("retrieval" in started)
+        endpoints = [(self.node.count_publishers, self.result_sub.topic_name, sim, "a simulator publishing"),
+                     (self.node.count_services, self.pause_name, sim, "a simulator serving"),
+                     (self.node.count_services, self.retrieve_case_name, retrieval, "a retrieval service serving")]  # fmt: skip
+        endpoints += [(self.node.count_publishers, sub.topic_name, int(f"learner_{ROBOT_NAMES[r]}" in started), "a learner publishing")
+                      for r, sub in enumerate(self.stats_subs)]  # fmt: skip
+        foreign = [f"{what} {name}" for count, name, ours, what in endpoints if count(name) > ours]
+        if taken or foreign:
             domain = os.environ.get("ROS_DOMAIN_ID", "0")
+            what = f"nodes named {', '.join(taken)}" if taken else f"{', '.join(foreign)} (nodes this launcher did not start)"
             self.failed, self.bad_setup = (
-                f"ROS_DOMAIN_ID {domain} already has nodes named {', '.join(taken)}: another graph runs there (or one "
+                f"ROS_DOMAIN_ID {domain} already has {what}: another graph runs there (or one "
                 "killed less than 20 s ago); start this one with --namespace NS, or with another ROS_DOMAIN_ID"
             ), True  # fmt: skip
 
@@ -659,13 +677,16 @@ class Launcher:
         self.service = node.create_client(RetrieveCase, graph.RETRIEVE_CASE)
         self.pause = node.create_client(Trigger, "simulator/pause")
         self.resume = node.create_client(Trigger, "simulator/resume")
+        # Resolved (remapped) names: the graph is asked about them, and the client of the service goes once it is up.
+        self.retrieve_case_name = node.resolve_service_name(self.service.srv_name)
+        self.pause_name = node.resolve_service_name(self.pause.srv_name)
         self.node = node
 
     def spin(self, seconds: float) -> None:
         import rclpy
 
         rclpy.spin_once(self.node, timeout_sec=seconds)
-        self.check_names()
+        self.check_other_graph()
 
     def await_discovery(self) -> None:
         """Let the nodes already in this domain be seen before one of this graph starts.
@@ -692,9 +713,16 @@ class Launcher:
             self.spin(0.05)
 
     def call(self, client) -> None:
-        """Call a std_srvs/Trigger service and wait (up to 10 s) for its answer."""
+        """Call a std_srvs/Trigger service and wait (up to 10 s) for its answer.
+
+        Not if another graph is seen: a request goes to every server of the name, and another
+        graph's simulator, paused by this launcher and then left, would stay paused.
+        """
         from std_srvs.srv import Trigger
 
+        self.check_other_graph(force=True)
+        if self.failed:
+            return
         future = client.call_async(Trigger.Request())
         deadline = time.monotonic() + 10.0
         while not future.done() and time.monotonic() < deadline and not self.interrupted:
@@ -703,7 +731,7 @@ class Launcher:
     def on_result(self, msg, info) -> None:
         if self.results_seen.note(info) and not self.failed:
             self.failed = f"another simulator publishes {self.result_sub.topic_name}: {ADVICE}"
-        if self.first_trial_time is None:
+        if self.first_trial_time is None and self.resumed:  # before it, results are another graph's
             self.first_trial_time = time.monotonic()
             if msg.trial > 0:
                 self.say(f"missed the results of trials 0..{msg.trial - 1} (the simulator ran ahead of discovery)")
@@ -819,7 +847,7 @@ class Launcher:
         signal.signal(signal.SIGTERM, self.on_signal)
         self.make_node()
         self.await_discovery()
-        self.check_names(force=True)
+        self.check_other_graph(force=True)
         load_plotting()
         self.commit = git_commit()
         self.wall_start = datetime.datetime.now(datetime.timezone.utc)
@@ -891,6 +919,7 @@ class Launcher:
                 return 1
             self.spin_for(DISCOVERY_SETTLE)
             self.ask_parameters(list(specs.values()))
+            self.resumed = True
             self.call(self.resume)
         else:
             # Realtime ticks from the start: the learners (and the service) first, then the simulator.
@@ -910,6 +939,7 @@ class Launcher:
                 return 1
             self.spin_for(DISCOVERY_SETTLE)
             self.ask_parameters(list(specs.values()))
+            self.resumed = True
             self.call(self.resume)
         # Done with waiting for the service: a client left here would get a copy of every answer.
         self.node.destroy_client(self.service)
@@ -923,7 +953,7 @@ class Launcher:
         while not self.interrupted:
             self.spin(0.05)
             self.check_children()
-            self.check_names()
+            self.check_other_graph()
             if self.failed:
                 return 1
             if len(self.outcomes) >= a.trials or self.sim_done:
