@@ -34,8 +34,10 @@ PACKAGES = ("cbharl_sim", "cbharl_cbr", "cbharl_agents")  # the pure-Python pack
 
 # Domain 0 is everyone's default; 1..101 keeps Fast DDS's ports in the valid range on Linux.
 # A random domain per run keeps parallel runs on this machine apart.
-if "ROS_DOMAIN_ID" not in os.environ:
+if not os.environ.get("ROS_DOMAIN_ID", "").strip():  # unset or empty (ROS reads empty as unset)
     os.environ["ROS_DOMAIN_ID"] = str(1 + secrets.randbelow(101))
+elif not os.environ["ROS_DOMAIN_ID"].strip().isdecimal() or not 0 <= int(os.environ["ROS_DOMAIN_ID"]) <= 232:
+    sys.exit(f"conftest: ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID'][:20]!r} is not a domain: an integer 0 to 232, or unset")
 
 try:
     from cbharl_sim import ros_env
