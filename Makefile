@@ -11,6 +11,10 @@ WS := ros2_ws
 # Every command that may start ROS processes runs through this wrapper.
 WSRUN := tools/wsrun
 PYTEST_ARGS ?=
+# Two pytest-xdist workers, each a test file at a time (a module's fixtures stay in one process) and
+# in its own block of ROS domains (tests/conftest.py); PYTEST_WORKERS=0 runs the suite in one process.
+PYTEST_WORKERS ?= 2
+PYTEST_PARALLEL := -n $(PYTEST_WORKERS) --dist loadfile
 
 STAMP_REQUIREMENTS := $(VENV)/.stamp-requirements
 STAMP_CMAKE_FIX := $(VENV)/.stamp-wheel-cmake-fix
@@ -83,7 +87,7 @@ build: $(STAMP_CMAKE_FIX) | $(STAMP_GENERATED)
 # Both tiers (tests/conftest.py): unit (the pure core) and graph (ROS processes); then the count and the wall time.
 test: setup
 	@start=$$(date +%s); log=$$(mktemp); \
-	set +e; $(WSRUN) $(PY) -m pytest $(PYTEST_ARGS) 2>&1 | tee "$$log"; status=$${PIPESTATUS[0]}; set -e; \
+	set +e; $(WSRUN) $(PY) -m pytest $(PYTEST_PARALLEL) $(PYTEST_ARGS) 2>&1 | tee "$$log"; status=$${PIPESTATUS[0]}; set -e; \
 	seconds=$$(( $$(date +%s) - start )); \
 	counts=$$(tail -n 1 "$$log" | sed -E 's/^=+ //; s/ in [0-9.]+s.*$$//; s/ =+$$//'); rm -f "$$log"; \
 	echo "make test: $$counts in $$(( seconds / 60 )) min $$(( seconds % 60 )) s"; \
@@ -91,10 +95,10 @@ test: setup
 
 # One tier alone. The unit tier needs neither tools/wsrun nor the built workspace, only the venv.
 test-unit: $(STAMP_REQUIREMENTS)
-	$(PY) -m pytest -m unit $(PYTEST_ARGS)
+	$(PY) -m pytest -m unit $(PYTEST_PARALLEL) $(PYTEST_ARGS)
 
 test-graph: setup
-	$(WSRUN) $(PY) -m pytest -m graph $(PYTEST_ARGS)
+	$(WSRUN) $(PY) -m pytest -m graph $(PYTEST_PARALLEL) $(PYTEST_ARGS)
 
 # The whole graph (simulator, retrieval service, two learners) with CB-HAQL in lockstep:
 # results/cbhaql-seed1/ (per-trial CSV, Q-table checkpoints, learning curve, run.json); see docs/graph-and-launcher.md.

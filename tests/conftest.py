@@ -39,6 +39,17 @@ if not os.environ.get("ROS_DOMAIN_ID", "").strip():  # unset or empty (ROS reads
 elif not os.environ["ROS_DOMAIN_ID"].strip().isdecimal() or not 0 <= int(os.environ["ROS_DOMAIN_ID"]) <= 232:
     sys.exit(f"conftest: ROS_DOMAIN_ID {os.environ['ROS_DOMAIN_ID'][:20]!r} is not a domain: an integer 0 to 232, or unset")
 
+# The domains a test may use besides its own (launcher runs that must not see each other's graphs):
+# ROS_DOMAIN_ID + 1 .. ROS_DOMAIN_ID + EXTRA_DOMAINS, so a run started with ROS_DOMAIN_ID=N keeps to N..N+20.
+EXTRA_DOMAINS = 20
+MAX_DOMAIN = 232  # the highest domain whose Fast DDS ports (7400 + 250 * domain + ...) are valid UDP ports
+# pytest-xdist's worker k (gw<k>) keeps to the k-th block of 1 + EXTRA_DOMAINS domains after the run's:
+# each worker's graphs are apart from the other's.
+_WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
+if _WORKER.startswith("gw") and _WORKER[2:].isdecimal():
+    _shift = (1 + EXTRA_DOMAINS) * int(_WORKER[2:])
+    os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) - 1 + _shift) % MAX_DOMAIN + 1)
+
 try:
     from cbharl_sim import ros_env
 except ImportError:  # plain pytest, no workspace environment: the pure packages from their sources (for children too)
@@ -107,12 +118,6 @@ def pytest_collection_modifyitems(config, items):
              if len([m for m in item.iter_markers() if m.name in TIERS]) != 1]  # fmt: skip
     if wrong:
         raise pytest.UsageError("tests without exactly one tier marker (unit or graph):\n" + "\n".join(wrong))
-
-
-# The domains a test may use besides its own (launcher runs that must not see each other's graphs):
-# ROS_DOMAIN_ID + 1 .. ROS_DOMAIN_ID + EXTRA_DOMAINS, so a run started with ROS_DOMAIN_ID=N keeps to N..N+20.
-EXTRA_DOMAINS = 20
-MAX_DOMAIN = 232  # the highest domain whose Fast DDS ports (7400 + 250 * domain + ...) are valid UDP ports
 
 
 def other_domain(k: int) -> int:

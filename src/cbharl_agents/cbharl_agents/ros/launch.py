@@ -81,9 +81,12 @@ START_TIMEOUT = 60.0  # [s] for the simulator and the service to appear
 STATS_TIMEOUT = 10.0  # [s] after the last trial result, for the learners' last statistics
 MAX_RESPAWNS = 5  # per node, unless --max-respawns
 RESPAWN_CHECKPOINT_EVERY = 1  # trials: --respawn's --checkpoint-every unless given, so that a respawned learner loses nothing
-DISCOVERY_WAIT = 1.0  # [s] for the nodes already in the domain to be seen, before any node is started
+# [s] for the nodes already in the domain to be seen, before any node is started: a Fast DDS participant
+# announces itself to every peer every 3 s (leaseDuration_announcementperiod), so after 3.5 s each has been
+# heard at least once, even one whose answer to this launcher's first announcements came late or was lost.
+DISCOVERY_WAIT = 3.5
 DISCOVERY_QUIET = 0.5  # [s] ... and then until no new one has been seen for this long
-DISCOVERY_WAIT_MAX = 5.0  # [s] ... but at most this long
+DISCOVERY_WAIT_MAX = 6.0  # [s] ... but at most this long
 NAMES_CHECK_PERIOD = 0.25  # [s] until the first trial: another graph's nodes are looked for this often
 PARAMETERS_TIMEOUT = 10.0  # [s] for the nodes to tell their parameters, before the first trial
 NODE_SETTINGS = {  # node -> the settings dataclasses it declares as parameters
