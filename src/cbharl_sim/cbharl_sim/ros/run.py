@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import difflib
 import functools
-import gc
 import os
 import re
 import signal
@@ -192,10 +191,6 @@ def run_node(
     except refusal_errors as err:
         rclpy.try_shutdown()
         raise SystemExit(f"{program}: {err}") from None
-    # What start-up made (rclpy, numba's kernels: about 126,000 objects in the simulator) lives as long as the
-    # process: frozen out of the collector, a full collection walks only what came after (with them it took
-    # 0.2-1 s on a busy 2-core machine: a stall of many realtime ticks).
-    gc.freeze()
     try:
         spin(node, executor, executor_kind)
     except (KeyboardInterrupt, ExternalShutdownException):
