@@ -46,7 +46,7 @@ MAX_DOMAIN = 232  # the highest domain whose Fast DDS ports (7400 + 250 * domain
 # pytest-xdist's worker k (gw<k>) keeps to the k-th block of 1 + EXTRA_DOMAINS domains after the run's:
 # each worker's graphs are apart from the other's.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
-if _WORKER.startswith("gw") and _WORKER[2:].isdecimal():
+if _WORKER.startswith("gw") and _WORKER[2:].isdecimal() and int(_WORKER[2:]) > 0:  # gw0 keeps the run's
     _shift = (1 + EXTRA_DOMAINS) * int(_WORKER[2:])
     os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) - 1 + _shift) % MAX_DOMAIN + 1)
 

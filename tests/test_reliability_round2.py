@@ -15,6 +15,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 from cbharl_msgs.msg import FieldState, LearningStats, TrialResult
@@ -428,14 +429,18 @@ def test_a_context_shut_down_inside_a_callback_is_a_clean_stop():
 
 @pytest.mark.parametrize("inherited", ["sigint_default", "sigint_ignored"])
 def test_ctrl_c_while_a_large_case_file_loads_stops_the_service_with_one_line(spawn, tmp_path, inherited):
-    """Also when the node inherits SIGINT ignored (``nohup make test &``, a script's background job)."""
+    """Also when the node inherits SIGINT ignored (``nohup make test &``, a script's background job), and when
+    Ctrl-C comes twice: the second lands while the first is being handled (once seen under load: exit -2, a
+    KeyboardInterrupt traceback from inside the first one's handling)."""
     case = GOOD_CASE.split("\n", 1)[1]
     big = tmp_path / "big.yaml"
     big.write_text("cases:\n" + "".join(case.replace("wing_left", f"wing_{i}") for i in range(30_000)))
     ignoring = ["bash", "-c", "trap '' INT; exec \"$@\"", "bash"] if inherited == "sigint_ignored" else []
     node = spawn(*ignoring, *node_argv(RETRIEVAL, f"case_file:={big}"))
     wait_for_line(node, re.compile(rf"loading case file {re.escape(str(big))} \(\d+\.\d MiB\)$"), 120)
-    os.killpg(node.pid, signal.SIGINT)
+    for _ in range(3):
+        os.killpg(node.pid, signal.SIGINT)
+        time.sleep(0.01)
     output = stop(node)
     assert node.returncode == 130 and output.strip().splitlines() == ["retrieval: interrupted while starting"], output
 

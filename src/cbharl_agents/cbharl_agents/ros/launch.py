@@ -715,8 +715,8 @@ class Launcher:
         while time.monotonic() < deadline and not self.interrupted:
             self.spin(0.05)
 
-    def call(self, client) -> None:
-        """Call a std_srvs/Trigger service and wait (up to 10 s) for its answer.
+    def call(self, client) -> bool:
+        """Call a std_srvs/Trigger service and wait (up to 10 s) for its answer; False if the run failed.
 
         Not if another graph is seen: a request goes to every server of the name, and another
         graph's simulator, paused by this launcher and then left, would stay paused.
@@ -725,11 +725,12 @@ class Launcher:
 
         self.check_other_graph(force=True)
         if self.failed:
-            return
+            return False
         future = client.call_async(Trigger.Request())
         deadline = time.monotonic() + 10.0
         while not future.done() and time.monotonic() < deadline and not self.interrupted:
             self.spin(0.05)
+        return not self.failed
 
     def on_result(self, msg, info) -> None:
         if self.results_seen.note(info) and not self.failed:
@@ -827,7 +828,8 @@ class Launcher:
                 self.failed = f"timed out after {timeout:g} s waiting for {what}"
                 return False
             self.spin(0.05)
-        return True
+        self.check_other_graph(force=True)  # what start-up does next may reach another graph's nodes
+        return not self.failed
 
     # -------------------------------------------------------------- the run
     def run(self) -> int:
@@ -915,7 +917,8 @@ class Launcher:
             # the subscriptions match (transient local keeps them for a match that comes later).
             if not self.wait_until(self.pause.service_is_ready, "the simulator", START_TIMEOUT, ["simulator"]):
                 return 1
-            self.call(self.pause)
+            if not self.call(self.pause):
+                return 1
             for name in learners:
                 self.start(specs[name])
             if not self.wait_until(learners_up, "the learners", START_TIMEOUT, [*service, *learners]):
@@ -923,7 +926,8 @@ class Launcher:
             self.spin_for(DISCOVERY_SETTLE)
             self.ask_parameters(list(specs.values()))
             self.resumed = True
-            self.call(self.resume)
+            if not self.call(self.resume):
+                return 1
         else:
             # Realtime ticks from the start: the learners (and the service) first, then the simulator.
             for name in [*service, *learners]:
@@ -937,13 +941,15 @@ class Launcher:
             self.start(specs["simulator"])
             if not self.wait_until(self.pause.service_is_ready, "the simulator", START_TIMEOUT, ["simulator"]):
                 return 1
-            self.call(self.pause)
+            if not self.call(self.pause):
+                return 1
             if not self.wait_until(simulator_up, "the simulator", START_TIMEOUT, ["simulator"]):
                 return 1
             self.spin_for(DISCOVERY_SETTLE)
             self.ask_parameters(list(specs.values()))
             self.resumed = True
-            self.call(self.resume)
+            if not self.call(self.resume):
+                return 1
         # Done with waiting for the service: a client left here would get a copy of every answer.
         self.node.destroy_client(self.service)
         self.started = time.monotonic()

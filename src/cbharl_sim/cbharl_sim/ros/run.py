@@ -154,6 +154,19 @@ def spin(node: Node, executor: Executor, kind: str) -> None:
         executor.spin()
 
 
+def ignore_further_ctrl_c() -> None:
+    """The node is stopping: a second SIGINT (Ctrl-C pressed twice, or the launcher's after the terminal's)
+    must not interrupt the stop with a traceback, nor the final save; SIGTERM and SIGKILL still end it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def interrupt_once(_signum, _frame) -> None:
+    """SIGINT: KeyboardInterrupt the first time (rclpy's handler, once installed, chains to this one), and
+    from then on nothing: a second one, even a microsecond later, would land in the handling of the first."""
+    ignore_further_ctrl_c()
+    raise KeyboardInterrupt
+
+
 def run_node(
     program: str,
     make_node: Callable[[], Node],
@@ -170,7 +183,7 @@ def run_node(
     ros_env.apply_defaults(os.environ)
     try:
         sections = check_params_files(sys.argv if args is None else args)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGINT, interrupt_once)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = make_node()
         executor_kind = ParameterBinding(node, NodeSettings).value.executor
@@ -201,6 +214,7 @@ def run_node(
         if node.context.ok():
             raise
     finally:
+        ignore_further_ctrl_c()
         try:
             if before_destroy is not None:
                 before_destroy(node)
