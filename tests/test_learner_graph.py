@@ -466,14 +466,11 @@ def test_learners_carry_on_through_a_simulator_restart(runs):
     assert run.proc.returncode == 0, run.output
     pids = run.pids()
     assert len(pids["simulator"]) == 2 and len(pids["learner_attacker1"]) == len(pids["learner_attacker2"]) == 1, pids
-    trials = [msg.trial for _, msg in run.results]
-    # The counter went back once, after the kill (the new simulator's first results may come before this test's
-    # probe has discovered it: then the first one seen is not trial 0).
-    back = [k for k in range(1, len(trials)) if trials[k] < trials[k - 1]]
-    assert len(back) == 1 and back[0] >= SIM_KILL_AFTER, trials
     rows = list(csv.DictReader((run.out / "trials.csv").open()))
     assert len(rows) == SIM_RESTART_TRIALS
-    # The launcher says the numbering starts again, in the first row of the new simulator and in run.json.
+    # The counter went back once, after the kill, and the launcher says so, in the first row of the new simulator
+    # and in run.json. (As the launcher saw it: this test's own recorder, in another process, may discover the new
+    # simulator only after its last trial, seen once with the other test worker busy.)
     again = [k for k in range(1, len(rows)) if int(rows[k]["trial"]) < int(rows[k - 1]["trial"])]
     noted = [k for k, row in enumerate(rows) if "the simulator was respawned before this trial" in row["notes"]]
     assert len(again) == 1 and noted == again, (again, noted)
