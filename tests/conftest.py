@@ -45,10 +45,14 @@ EXTRA_DOMAINS = 20
 MAX_DOMAIN = 232  # the highest domain whose Fast DDS ports (7400 + 250 * domain + ...) are valid UDP ports
 # pytest-xdist's worker k (gw<k>) keeps to the k-th block of 1 + EXTRA_DOMAINS domains after the run's:
 # each worker's graphs are apart from the other's.
+def domain_after(k: int) -> int:
+    """The k-th domain after ROS_DOMAIN_ID; past MAX_DOMAIN it wraps to 1."""
+    return (int(os.environ["ROS_DOMAIN_ID"]) - 1 + k) % MAX_DOMAIN + 1
+
+
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 if _WORKER.startswith("gw") and _WORKER[2:].isdecimal() and int(_WORKER[2:]) > 0:  # gw0 keeps the run's
-    _shift = (1 + EXTRA_DOMAINS) * int(_WORKER[2:])
-    os.environ["ROS_DOMAIN_ID"] = str((int(os.environ["ROS_DOMAIN_ID"]) - 1 + _shift) % MAX_DOMAIN + 1)
+    os.environ["ROS_DOMAIN_ID"] = str(domain_after((1 + EXTRA_DOMAINS) * int(_WORKER[2:])))
 
 try:
     from cbharl_sim import ros_env
@@ -123,7 +127,7 @@ def pytest_collection_modifyitems(config, items):
 def other_domain(k: int) -> int:
     """The k-th domain (1 <= k <= EXTRA_DOMAINS) after the test's own; past MAX_DOMAIN it wraps to 1."""
     assert 1 <= k <= EXTRA_DOMAINS, k
-    return (int(os.environ["ROS_DOMAIN_ID"]) - 1 + k) % MAX_DOMAIN + 1
+    return domain_after(k)
 
 
 def pytest_report_header() -> str:
