@@ -43,13 +43,15 @@ elif not os.environ["ROS_DOMAIN_ID"].strip().isdecimal() or not 0 <= int(os.envi
 # ROS_DOMAIN_ID + 1 .. ROS_DOMAIN_ID + EXTRA_DOMAINS, so a run started with ROS_DOMAIN_ID=N keeps to N..N+20.
 EXTRA_DOMAINS = 20
 MAX_DOMAIN = 232  # the highest domain whose Fast DDS ports (7400 + 250 * domain + ...) are valid UDP ports
-# pytest-xdist's worker k (gw<k>) keeps to the k-th block of 1 + EXTRA_DOMAINS domains after the run's:
-# each worker's graphs are apart from the other's.
+
+
 def domain_after(k: int) -> int:
     """The k-th domain after ROS_DOMAIN_ID; past MAX_DOMAIN it wraps to 1."""
     return (int(os.environ["ROS_DOMAIN_ID"]) - 1 + k) % MAX_DOMAIN + 1
 
 
+# pytest-xdist's worker k (gw<k>) keeps to the k-th block of 1 + EXTRA_DOMAINS domains after the run's:
+# each worker's graphs are apart from the other's.
 _WORKER = os.environ.get("PYTEST_XDIST_WORKER", "")
 if _WORKER.startswith("gw") and _WORKER[2:].isdecimal() and int(_WORKER[2:]) > 0:  # gw0 keeps the run's
     os.environ["ROS_DOMAIN_ID"] = str(domain_after((1 + EXTRA_DOMAINS) * int(_WORKER[2:])))
