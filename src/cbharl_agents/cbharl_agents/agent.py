@@ -207,7 +207,7 @@ class RobotAgent:
     def warm_up(self) -> None:
         """Load the compiled kernels (encoder, choice, update) on a throwaway agent, so the first real decision is not slow."""
         dummy = RobotAgent(self.algorithm, self.robot, self.config, 0, 0)
-        obs = _still_observation()
+        obs = Observation.still()
         dummy.decide(obs)
         dummy.decide(obs)
         obs.outcome[:] = int(Outcome.OUT)
@@ -217,15 +217,3 @@ class RobotAgent:
     @property
     def exploration(self) -> float:
         return self.learner.tables.config.exploration if self.learner is not None else 0.0
-
-
-def _still_observation() -> Observation:
-    """A made-up observation of one field (everything at the centre spot), for :meth:`RobotAgent.warm_up`."""
-    zeros = np.zeros(1, dtype=np.int64)
-    return Observation(
-        ball=np.zeros((1, 2)), ball_vel=np.zeros((1, 2)), pos=np.zeros((1, 4, 2)), heading=np.zeros((1, 4)),
-        holder=np.full(1, -1, dtype=np.int64), action=np.zeros((1, 2), dtype=np.int64),
-        must_decide=np.ones((1, 2), dtype=bool), decision_step=np.zeros((1, 2), dtype=np.int64),
-        attack_direction=np.ones(1, dtype=np.int64), trial=zeros.copy(), step=zeros.copy(), outcome=zeros.copy(),
-        trial_return=np.zeros(1), done=np.zeros(1, dtype=bool),
-    )  # fmt: skip

@@ -1,8 +1,7 @@
-"""Case retrieval: similarity, adaptation cost and applicability of every case at once.
+"""Case retrieval: similarity, adaptation cost and applicability of every case.
 
 Ros's retrieval (paper, section 4; domain notes, "Cases"), for ``B`` fields
-against the ``N`` cases of a :class:`~cbharl_cbr.cases.CaseBase`, in numpy
-(no Python loop over cases or fields). A case is retrieved for a field when it
+against the ``N`` cases of a :class:`~cbharl_cbr.cases.CaseBase`. A case is retrieved for a field when it
 passes every stage below, in this order; when none does, the result names the
 furthest stage any case reached (:class:`Reason`).
 
@@ -35,24 +34,26 @@ A field whose observation is malformed (a non-finite ball or robot position,
 an attack direction other than +1/-1) gets "not found" with a reason; arrays of
 the wrong shape are a caller's bug and raise ``ValueError``.
 
-Performance: the first two stages run over all ``B x N`` (field, case) pairs with
-a few whole-array operations; the later stages only over the pairs whose ball is
-in scope, gathered once from per-case constants packed at construction
-(:class:`Retriever`), so a query costs a fixed number of numpy calls (about 80,
-whose fixed overhead dominates at a hundred cases). Points are viewed as complex
-numbers where that saves calls (distances, projections on the ball path).
+Performance: the stages run in compiled code (:func:`retrieve_one`, one field
+against every case, in the order above; a case out of the ball's scope costs
+a few operations), on per-case constants packed once at construction
+(:class:`Retriever`); a query is one compiled call whatever the number of
+fields and cases, so the experiment engine's many small queries pay no numpy
+per-call overhead.
 
-Pure Python + numpy.
+Pure Python + numpy + numba.
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 
 import numpy as np
 
 from cbharl_cbr.cases import N_ROLES, CaseBase
+from cbharl_sim.compiled import njit
 from cbharl_sim.config import FIELD
 from cbharl_sim.settings import setting, validate
 from cbharl_sim.vocabulary import Robot
@@ -171,27 +172,22 @@ class Retrieval:
     reason_text: tuple[str, ...]  # per row, why not found ("" if found)
 
 
-# Columns of the per-case table gathered for the pairs whose ball is in scope. Points
-# are (x, y) column pairs, which the later stages view as complex numbers x + iy.
-_C_OBJECTS = slice(0, 6)  # ball x, y, defender x, y, goalie x, y
-_C_INV_SCOPE = slice(6, 12)  # 1/tau_x, 1/tau_y around each of them
-_C_ROLE_OFFSETS = slice(12, 16)  # role 0 x, y, role 1 x, y, relative to the case's ball
+# Columns of the per-case table, one row per case. Points are (x, y) column pairs.
+_C_OBJECTS = 0  # ball x, y, defender x, y, goalie x, y
+_C_INV_SCOPE = 6  # 1/tau_x, 1/tau_y around each of them
+_C_ROLE_OFFSETS = 12  # role 0 x, y, role 1 x, y, relative to the case's ball
 _C_PATH = 16  # then the ball path's segments (see Retriever.__init__)
 
-# Columns of the per-field table gathered for the same pairs.
-_F_OBJECTS = slice(0, 6)  # ball x, y, defender x, y, goalie x, y
-_F_BALL = slice(0, 2)
-_F_ATTACKERS = slice(6, 10)  # attacker1 x, y, attacker2 x, y
-_F_PATH_OPPONENTS = slice(10, 14)  # defender, goalie relative to the ball (the goalie far away inside its area)
-_F_POSITIONS = slice(0, 10)  # every position of the observation
-
-# Columns of the per-pair report (see Retriever.retrieve).
+# Columns of a field's report: what a field that retrieves the case reports.
 _R_CASE, _R_SIMILARITY, _R_COST, _R_ROLE_OF_ATTACKER1, _R_ROLE_OF_ATTACKER2 = 0, 1, 2, 3, 4
 _R_ROLES = slice(3, 5)
 _R_ADAPTED = slice(5, 9)
 _N_REPORT = 9
 _NOT_FOUND_REPORT = np.array([-1, np.nan, np.nan, -1, -1] + [np.nan] * 4)
-_NO_PAIRS = np.zeros(0, dtype=np.int64)
+
+# The goalie is inside its penalty area (in the attack frame) beyond this x, within this |y|.
+_PENALTY_LINE_X = FIELD.half_length - FIELD.penalty_depth
+_PENALTY_HALF_WIDTH = FIELD.penalty_half_width
 
 _FOUND = int(Reason.FOUND)
 _ATTACKER1, _ATTACKER2 = int(Robot.ATTACKER1), int(Robot.ATTACKER2)
@@ -201,8 +197,8 @@ _DEFENDER, _GOALIE = int(Robot.DEFENDER), int(Robot.GOALIE)
 class Retriever:
     """A case base and a retrieval config, with the per-case constants retrieval needs.
 
-    Build once, query often: :meth:`retrieve` does no per-case Python work and
-    a fixed number of numpy calls.
+    Build once, query often: :meth:`retrieve` checks its input and makes one
+    call of the compiled :func:`retrieve_fields` on :attr:`constants`.
     Raises ``ValueError`` if the case base's arrays are inconsistent.
     """
 
@@ -216,22 +212,19 @@ class Retriever:
         ball = np.asarray(case_base.ball, dtype=float)
         inv_ball_scope = 1.0 / np.asarray(case_base.ball_scope, dtype=float)
 
-        # The first stages run over every case, on contiguous rows. The case's
-        # ball x is NaN in the rows of the other direction and of a malformed
-        # observation: NaN fails the scope test, so one gather by the field's
-        # row does the direction filter too.
-        self._ball_x_by_row = np.full((3, n_cases), np.nan)
-        self._ball_x_by_row[_ROW_MINUS_X, direction == -1] = ball[direction == -1, 0]
-        self._ball_x_by_row[_ROW_PLUS_X, direction == 1] = ball[direction == 1, 0]
-        self._ball_y = ball[:, 1].copy()
-        self._inv_tau_x, self._inv_tau_y = inv_ball_scope[:, 0].copy(), inv_ball_scope[:, 1].copy()
+        # The case's ball x is NaN in the rows of the other direction and of a malformed observation:
+        # NaN fails the scope test, so one read by the field's row does the direction filter too.
+        ball_x_by_row = np.full((3, n_cases), np.nan)
+        ball_x_by_row[_ROW_MINUS_X, direction == -1] = ball[direction == -1, 0]
+        ball_x_by_row[_ROW_PLUS_X, direction == 1] = ball[direction == 1, 0]
         # By row, the furthest stage of a field with no case in scope.
-        self._stage_without_pair = np.array(
+        stage_without_pair = np.array(
             [
                 _STAGE_NO_SCOPE if np.any(direction == -1) else _STAGE_NO_DIRECTION,
                 _STAGE_MALFORMED,
                 _STAGE_NO_SCOPE if np.any(direction == 1) else _STAGE_NO_DIRECTION,
-            ]
+            ],
+            dtype=np.int64,
         )
 
         # Ball path segments relative to the case's ball, as complex numbers;
@@ -250,8 +243,7 @@ class Retriever:
         # Re(offset * projector) is the offset's position along the segment, 0 at its start
         # and 1 at its end; a zero-length segment projects everything onto its start.
         projector = np.conj(along) * np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0)
-        self._n_segments = starts.shape[1]
-        self._table = np.ascontiguousarray(
+        table = np.ascontiguousarray(
             np.concatenate(
                 [
                     ball,
@@ -266,15 +258,23 @@ class Retriever:
                 axis=1,
             )
         )
-        # d <= threat_radius is d < nextafter(threat_radius): the threat test is one comparison.
-        self._threat_limit = np.nextafter(config.threat_radius, np.inf)
-        s = self._n_segments
-        self._c_segment_starts = slice(_C_PATH, _C_PATH + 2 * s)
-        self._c_segment_along = slice(_C_PATH + 2 * s, _C_PATH + 4 * s)
-        self._c_segment_projector = slice(_C_PATH + 4 * s, _C_PATH + 6 * s)
+        self.constants = RetrievalConstants(
+            ball_x_by_row=ball_x_by_row,
+            ball_y=ball[:, 1].copy(),
+            inv_tau_x=inv_ball_scope[:, 0].copy(),
+            inv_tau_y=inv_ball_scope[:, 1].copy(),
+            stage_without_pair=stage_without_pair,
+            table=table,
+            n_segments=starts.shape[1],
+            similarity_threshold=float(config.similarity_threshold),
+            cost_threshold=float(config.cost_threshold),
+            corridor_half_width=float(config.corridor_half_width),
+            # d <= threat_radius is d < nextafter(threat_radius): the threat test is one comparison.
+            threat_limit=float(np.nextafter(config.threat_radius, np.inf)),
+        )
 
     def __len__(self) -> int:
-        return len(self._ball_y)
+        return len(self.constants.ball_y)
 
     def retrieve(self, obs, fields=None) -> Retrieval:
         """Retrieve for ``fields`` of ``obs`` (indices; default all), one result row each.
@@ -284,130 +284,138 @@ class Retriever:
         """
         ball, pos, direction, rows = _inputs(obs, fields)
         n_fields = len(rows)
-
-        from_ball = pos - ball[:, None]  # (fields, robots, 2)
-        goalie = pos[:, _GOALIE]
-        goalie_in_area = (goalie[:, 0] * direction >= FIELD.half_length - FIELD.penalty_depth) & (
-            np.abs(goalie[:, 1]) <= FIELD.penalty_half_width
-        )
-        goalie_for_path = np.where(goalie_in_area[:, None], _FAR_AWAY, from_ball[:, _GOALIE])
-        field_table = np.concatenate(
-            [ball, pos[:, _DEFENDER:].reshape(n_fields, 4), pos[:, :_DEFENDER].reshape(n_fields, 4),
-             from_ball[:, _DEFENDER], goalie_for_path],
-            axis=1,
-        )  # fmt: skip
-        finite = np.isfinite(field_table[:, _F_POSITIONS]).all(axis=1)
-        known_direction = np.abs(direction) == 1
-        well_formed = finite & known_direction
-        row = np.where(well_formed, direction + 1, _ROW_MALFORMED)
-
-        # Stages 1-2 over every (field, case) pair; e_ball is the ball ellipse's quadratic form.
-        e_ball = self._ball_x_by_row[row]
-        np.subtract(ball[:, 0:1], e_ball, out=e_ball)
-        e_ball *= self._inv_tau_x
-        e_ball *= e_ball
-        e_ball_y = ball[:, 1:2] - self._ball_y
-        e_ball_y *= self._inv_tau_y
-        e_ball_y *= e_ball_y
-        e_ball += e_ball_y
-        # Grouped by field (row-major order). (2-D np.nonzero is slower on large case bases.)
-        pair_field, pair_case = np.divmod(np.flatnonzero(e_ball <= 1.0), len(self._ball_y))
-
-        furthest = self._stage_without_pair[row]
-        if len(pair_field):
-            to_ball = np.hypot(from_ball[..., 0], from_ball[..., 1])
-            report, best, best_stage = self._judge(pair_field, pair_case, field_table[pair_field], to_ball)
-            best_field = pair_field[best]
-            furthest[best_field] = best_stage
-        else:  # no case in scope: nothing to judge
-            report, best, best_field = _NOT_FOUND_REPORT[None], _NO_PAIRS, _NO_PAIRS
-        reason = _REASON_BY_STAGE[furthest]
-        found = reason == _FOUND
-        no_case_row = len(report) - 1
-        chosen = np.full(n_fields, no_case_row)
-        chosen[best_field] = best
-        chosen = report[np.where(found, chosen, no_case_row)]
-
+        stage = np.empty(n_fields, dtype=np.int64)
+        report = np.empty((n_fields, _N_REPORT))
+        retrieve_fields(self.constants, ball, pos, direction, stage, report)
+        reason = _REASON_BY_STAGE[stage]
         reason_text = tuple(_TEXT_BY_CODE[code] for code in reason.tolist())
-        if not well_formed.all():
-            details = zip(reason_text, well_formed.tolist(), finite.tolist(), known_direction.tolist())
-            reason_text = tuple(text if ok else _malformed_text(fin, known) for text, ok, fin, known in details)
+        malformed = stage == _STAGE_MALFORMED
+        if malformed.any():
+            finite = np.isfinite(ball).all(axis=1) & np.isfinite(pos).all(axis=(1, 2))
+            known_direction = np.abs(direction) == 1
+            details = zip(reason_text, malformed.tolist(), finite.tolist(), known_direction.tolist())
+            reason_text = tuple(_malformed_text(fin, known) if bad else text for text, bad, fin, known in details)
         return Retrieval(
             fields=rows,
-            found=found,
-            case_index=chosen[:, _R_CASE].astype(np.int64),
-            similarity=chosen[:, _R_SIMILARITY],
-            cost=chosen[:, _R_COST],
-            role_of_robot=chosen[:, _R_ROLES].astype(np.int64),
-            adapted_positions=chosen[:, _R_ADAPTED].reshape(n_fields, N_ROLES, 2),
+            found=reason == _FOUND,
+            case_index=report[:, _R_CASE].astype(np.int64),
+            similarity=report[:, _R_SIMILARITY],
+            cost=report[:, _R_COST],
+            role_of_robot=report[:, _R_ROLES].astype(np.int64),
+            adapted_positions=report[:, _R_ADAPTED].reshape(n_fields, N_ROLES, 2),
             reason=reason,
             reason_text=reason_text,
         )
 
-    def _judge(
-        self, pair_field: np.ndarray, pair_case: np.ndarray, fld: np.ndarray, to_ball: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stages 3-6 and the ranking of the (field, case) pairs whose ball is in scope.
 
-        ``fld`` is the field table's row of each pair, ``to_ball`` (fields, robots)
-        each robot's distance to its field's ball. Returns the report (one row
-        per pair, then the not-found row), each field's furthest pair (its
-        best case if found) and that pair's stage.
-        """
-        config = self.config
-        n_pairs = len(pair_case)
-        case = self._table[pair_case]
-        # passes[p, k]: pair p passes the k-th of stages 3-6; the last column stays False.
-        passes = np.zeros((n_pairs, _N_JUDGED_STAGES + 1), dtype=bool)
-        # Per pair, what a field that retrieves it reports: case, Sim, cost, roles, adapted positions.
-        report = np.empty((n_pairs + 1, _N_REPORT))
-        report[-1] = _NOT_FOUND_REPORT
-        report[:-1, _R_CASE] = pair_case
+#: What retrieval reads of a :class:`Retriever`, for numba (:attr:`Retriever.constants`).
+RetrievalConstants = collections.namedtuple(
+    "RetrievalConstants",
+    "ball_x_by_row ball_y inv_tau_x inv_tau_y stage_without_pair table n_segments "
+    "similarity_threshold cost_threshold corridor_half_width threat_limit",
+)
 
+
+@njit
+def retrieve_fields(k, ball, pos, direction, stage, report):
+    """:func:`retrieve_one` for every row of ``ball`` (n, 2), ``pos`` (n, 4, 2), ``direction`` (n,)."""
+    for f in range(len(direction)):
+        stage[f] = retrieve_one(k, ball[f, 0], ball[f, 1], pos[f], direction[f], report[f])
+
+
+@njit
+def retrieve_one(k, ball_x, ball_y, pos, direction, report):
+    """The furthest stage one field reaches (``_STAGE_*``; its case if found), written to ``report`` (9,).
+
+    ``pos`` (4, 2) are the robots' positions, ``direction`` the attack
+    direction (+1/-1; anything else is a malformed observation). ``report``
+    gets the case index, Sim, cost, the roles of attacker 1 and 2 and the
+    adapted positions of the found case, else ``_NOT_FOUND_REPORT``.
+    """
+    report[:] = _NOT_FOUND_REPORT
+    finite = np.isfinite(ball_x) and np.isfinite(ball_y)
+    for j in range(4):
+        finite = finite and np.isfinite(pos[j, 0]) and np.isfinite(pos[j, 1])
+    if not finite or (direction != 1 and direction != -1):
+        return _STAGE_MALFORMED
+    row = direction + 1
+    # Per field: each robot's offset from the ball and distance to it; the opponents the free path
+    # tests (the goalie far away inside its penalty area); stage 6, which does not depend on the case.
+    from_x = np.empty(4)
+    from_y = np.empty(4)
+    to_ball = np.empty(4)
+    for j in range(4):
+        from_x[j] = pos[j, 0] - ball_x
+        from_y[j] = pos[j, 1] - ball_y
+        to_ball[j] = np.hypot(from_x[j], from_y[j])
+    goalie_in_area = (pos[_GOALIE, 0] * direction >= _PENALTY_LINE_X) and (abs(pos[_GOALIE, 1]) <= _PENALTY_HALF_WIDTH)
+    path_x = np.array([from_x[_DEFENDER], _FAR_AWAY if goalie_in_area else from_x[_GOALIE]])
+    path_y = np.array([from_y[_DEFENDER], _FAR_AWAY if goalie_in_area else from_y[_GOALIE]])
+    limit = min(min(to_ball[_ATTACKER1], to_ball[_ATTACKER2]), k.threat_limit)
+    no_threat = min(to_ball[_DEFENDER], to_ball[_GOALIE]) >= limit
+    objects = np.array([ball_x, ball_y, pos[_DEFENDER, 0], pos[_DEFENDER, 1], pos[_GOALIE, 0], pos[_GOALIE, 1]])
+    n_seg = k.n_segments
+    c_along, c_projector = _C_PATH + 2 * n_seg, _C_PATH + 4 * n_seg
+
+    best_stage, best_similarity, best_cost = -1, 0.0, 0.0
+    for c in range(len(k.ball_y)):
+        # Stages 1-2: the attack direction (NaN in the other rows) and the ball's scope.
+        e_x = (ball_x - k.ball_x_by_row[row, c]) * k.inv_tau_x[c]
+        e_y = (ball_y - k.ball_y[c]) * k.inv_tau_y[c]
+        if not e_x * e_x + e_y * e_y <= 1.0:
+            continue
+        t = k.table[c]
         # Stage 3: similarity, the Gaussian terms of ball, defender and goalie.
-        e = fld[:, _F_OBJECTS] - case[:, _C_OBJECTS]
-        e *= case[:, _C_INV_SCOPE]
-        e *= e
-        e = e[:, 0::2] + e[:, 1::2]  # (pairs, ball/defender/goalie)
-        similarity = np.where(e <= 1.0, np.exp(-e), 0.0).sum(axis=1, out=report[:-1, _R_SIMILARITY])
-        np.greater_equal(similarity, config.similarity_threshold, out=passes[:, 0])
-
-        # Stage 4: adaptation; walk[p, robot, role] is the attacker's walk to the role's adapted position.
-        adapted = case[:, _C_ROLE_OFFSETS].view(complex) + fld[:, _F_BALL].view(complex)  # (pairs, roles)
-        report[:-1, _R_ADAPTED] = adapted.view(float)
-        walk = np.abs(fld[:, _F_ATTACKERS].view(complex)[:, :, None] - adapted[:, None, :])
-        cost_kept = walk[:, 0, 0] + walk[:, 1, 1]
-        cost_swapped = walk[:, 0, 1] + walk[:, 1, 0]
-        cost = np.minimum(cost_kept, cost_swapped, out=report[:-1, _R_COST])
-        # Attacker1 plays role 1 only if that is strictly cheaper; attacker2 the other role.
-        swapped = np.less(cost_swapped, cost_kept, out=report[:-1, _R_ROLE_OF_ATTACKER1])
-        np.subtract(1.0, swapped, out=report[:-1, _R_ROLE_OF_ATTACKER2])
-        np.less_equal(cost, config.cost_threshold, out=passes[:, 1])
-
-        # Stage 5: free path; offset (pairs, segments, opponent) ends as the opponent's offset from the
-        # nearest point of the segment.
-        starts = case[:, self._c_segment_starts].view(complex)[:, :, None]
-        offset = fld[:, _F_PATH_OPPONENTS].view(complex)[:, None, :] - starts
-        t = np.maximum((offset * case[:, self._c_segment_projector].view(complex)[:, :, None]).real, 0.0)
-        np.minimum(t, 1.0, out=t)
-        offset -= t * case[:, self._c_segment_along].view(complex)[:, :, None]
-        np.greater_equal(np.abs(offset).min(axis=(1, 2)), config.corridor_half_width, out=passes[:, 2])
-
-        # Stage 6: opponent threat, per field: an opponent nearer than both attackers and the threat radius.
-        limit = np.minimum(np.minimum(to_ball[:, _ATTACKER1], to_ball[:, _ATTACKER2]), self._threat_limit)
-        passes[:, 3] = (np.minimum(to_ball[:, _DEFENDER], to_ball[:, _GOALIE]) >= limit)[pair_field]
-
-        # Each pair's stage: how many of the stages it passed in a row, up to its first False.
-        stage = passes.argmin(axis=1)
-
-        # Sorted by field, then furthest stage, highest Sim, lowest cost, lowest case index, each
-        # field's first pair is both its furthest stage and, if found, its case. (The pairs come
-        # grouped by field, so the sort keeps pair_field as it is.)
-        first = np.empty(n_pairs, dtype=bool)
-        first[0] = True
-        np.not_equal(pair_field[1:], pair_field[:-1], out=first[1:])
-        best = np.lexsort((pair_case, cost, -similarity, -stage, pair_field))[first]
-        return report, best, stage[best] + _STAGE_IN_SCOPE
+        similarity = 0.0
+        for o in range(3):
+            d_x = (objects[2 * o] - t[_C_OBJECTS + 2 * o]) * t[_C_INV_SCOPE + 2 * o]
+            d_y = (objects[2 * o + 1] - t[_C_OBJECTS + 2 * o + 1]) * t[_C_INV_SCOPE + 2 * o + 1]
+            e = d_x * d_x + d_y * d_y
+            similarity += np.exp(-e) if e <= 1.0 else 0.0
+        # Stage 4: adaptation, the cheaper assignment of attackers to roles (attacker 1 to role 0 on a tie).
+        adapted_x0, adapted_y0 = t[_C_ROLE_OFFSETS] + ball_x, t[_C_ROLE_OFFSETS + 1] + ball_y
+        adapted_x1, adapted_y1 = t[_C_ROLE_OFFSETS + 2] + ball_x, t[_C_ROLE_OFFSETS + 3] + ball_y
+        cost_kept = np.hypot(pos[0, 0] - adapted_x0, pos[0, 1] - adapted_y0) + np.hypot(
+            pos[1, 0] - adapted_x1, pos[1, 1] - adapted_y1)
+        cost_swapped = np.hypot(pos[0, 0] - adapted_x1, pos[0, 1] - adapted_y1) + np.hypot(
+            pos[1, 0] - adapted_x0, pos[1, 1] - adapted_y0)
+        swapped = cost_swapped < cost_kept
+        cost = cost_swapped if swapped else cost_kept
+        # Stage 5: free path, each opponent's distance to the nearest point of each segment.
+        clearance = np.inf
+        for s in range(n_seg):
+            start_x, start_y = t[_C_PATH + 2 * s], t[_C_PATH + 2 * s + 1]
+            along_x, along_y = t[c_along + 2 * s], t[c_along + 2 * s + 1]
+            proj_x, proj_y = t[c_projector + 2 * s], t[c_projector + 2 * s + 1]
+            for o in range(2):
+                off_x, off_y = path_x[o] - start_x, path_y[o] - start_y
+                u = min(max(off_x * proj_x - off_y * proj_y, 0.0), 1.0)  # the offset's position along the segment
+                clearance = min(clearance, np.hypot(off_x - u * along_x, off_y - u * along_y))
+        # How many of stages 3-6 the case passes in a row.
+        stage = 0
+        if similarity >= k.similarity_threshold:
+            stage = 1
+            if cost <= k.cost_threshold:
+                stage = 2
+                if clearance >= k.corridor_half_width:
+                    stage = 3
+                    if no_threat:
+                        stage = 4
+        # Ranking: furthest stage, highest Sim, lowest cost, lowest case index (the first seen).
+        if stage > best_stage or (stage == best_stage and (similarity > best_similarity or (
+                similarity == best_similarity and cost < best_cost))):
+            best_stage, best_similarity, best_cost = stage, similarity, cost
+            report[_R_CASE] = c
+            report[_R_SIMILARITY] = similarity
+            report[_R_COST] = cost
+            report[_R_ROLE_OF_ATTACKER1] = 1.0 if swapped else 0.0
+            report[_R_ROLE_OF_ATTACKER2] = 0.0 if swapped else 1.0
+            report[5], report[6], report[7], report[8] = adapted_x0, adapted_y0, adapted_x1, adapted_y1  # _R_ADAPTED
+    if best_stage < 0:
+        return k.stage_without_pair[row]
+    if best_stage < _N_JUDGED_STAGES:
+        report[:] = _NOT_FOUND_REPORT
+    return best_stage + _STAGE_IN_SCOPE
 
 
 def retrieve(case_base: CaseBase, config: RetrievalConfig, obs, fields=None) -> Retrieval:
@@ -440,7 +448,8 @@ def _inputs(obs, fields) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
             f"got {ball.shape}, {pos.shape}, {direction.shape}"
         )
     if fields is None:
-        return ball, pos, direction, np.arange(n_fields)
+        rows = np.arange(n_fields)
+        return _contiguous(ball, float), _contiguous(pos, float), _contiguous(direction, np.int64), rows
     rows = np.asarray(fields).reshape(-1)
     if rows.size and rows.dtype.kind not in "iu":
         raise ValueError(f"fields must be field indices, got {rows.dtype} values")
@@ -448,7 +457,11 @@ def _inputs(obs, fields) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     if rows.size and (rows.min() < -n_fields or rows.max() >= n_fields):
         raise ValueError(f"fields {rows.tolist()} out of range for an observation of {n_fields} fields")
     rows = rows % n_fields if rows.size else rows
-    return ball[rows], pos[rows], direction[rows], rows
+    return _contiguous(ball[rows], float), _contiguous(pos[rows], float), _contiguous(direction[rows], np.int64), rows
+
+
+def _contiguous(array: np.ndarray, dtype) -> np.ndarray:
+    return np.ascontiguousarray(array, dtype=dtype)  # one compiled variant of the kernel serves every caller
 
 
 def _malformed_text(finite: bool, known_direction: bool) -> str:

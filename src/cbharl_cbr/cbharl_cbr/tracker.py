@@ -25,7 +25,11 @@ case, the second call would retrieve a new case and answer from it, while in
 one joint call the second robot would get no suggestion and no case would
 follow.) The next decision, at a later tick, retrieves anew.
 
-Deterministic (no randomness). Pure Python + numpy.
+The per-field bookkeeping of a question (dropping a finished trial's case,
+the same-tick rule, following the roles) runs in compiled code, on the
+tracker's own arrays; retrieval is :meth:`Retriever.retrieve`.
+
+Deterministic (no randomness). Pure Python + numpy + numba.
 """
 
 from __future__ import annotations
@@ -37,13 +41,20 @@ import numpy as np
 from cbharl_cbr.cases import N_ROLES
 from cbharl_cbr.retrieval import Retrieval, Retriever
 from cbharl_sim import availability
+from cbharl_sim.compiled import njit
+from cbharl_sim.soccer import Observation
 from cbharl_sim.vocabulary import N_ATTACKERS, Action
 
 NO_SUGGESTION = -1
 
-_NOT_ASKED = "no robot has asked on this field yet"
-_TRIAL_ENDED = "the trial of the last case ended"
-_ENDED_THIS_TICK = "the team's case ended at this tick; the next decision retrieves a new one"
+# Why a field has no active case: a code per field, and for _BY_RETRIEVAL the retrieval's own text.
+_NOT_ASKED, _TRIAL_ENDED, _ENDED_THIS_TICK, _BY_RETRIEVAL = 0, 1, 2, 3
+_REASON_TEXT = (
+    "no robot has asked on this field yet",
+    "the trial of the last case ended",
+    "the team's case ended at this tick; the next decision retrieves a new one",
+)
+_GET_BALL = int(Action.GET_BALL)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -98,7 +109,8 @@ class TeamCaseTracker:
         # The (trial, step) at which the last case ended, for the same-tick rule.
         self._ended_trial = np.full(n_fields, -1, dtype=np.int64)
         self._ended_step = np.full(n_fields, -1, dtype=np.int64)
-        self._reason = [_NOT_ASKED] * n_fields
+        self._reason = np.full(n_fields, _NOT_ASKED, dtype=np.int64)
+        self._retrieval_text = [""] * n_fields  # the last retrieval's reason, per field
 
     def suggest(self, obs, robots) -> np.ndarray:
         """The suggested action of each robot asking now, ``(B, 2)``; ``-1`` for no suggestion.
@@ -117,52 +129,21 @@ class TeamCaseTracker:
         if trial.shape != (self.n_fields,) or step.shape != (self.n_fields,) or done.shape != (self.n_fields,):
             raise ValueError(f"trial, step and done of the observation must have shape ({self.n_fields},)")
 
-        self._drop(np.flatnonzero(self._active & ((trial != self._trial) | done)))
-        asking &= ~done[:, None]
-        ended_this_tick = (self._ended_trial == trial) & (self._ended_step == step)
-        wanting = asking.any(axis=1) & ~self._active
-        for field in np.flatnonzero(wanting & ended_this_tick):
-            self._reason[field] = _ENDED_THIS_TICK
-        to_retrieve = np.flatnonzero(wanting & ~ended_this_tick)
-        if len(to_retrieve):
-            self._start(self.retriever.retrieve(obs, to_retrieve), trial)
-
-        asked = asking.any(axis=1)
-        self._answered[asked] = self._active[asked]
+        to_retrieve = np.empty(self.n_fields, dtype=np.int64)
+        n_retrieve = _before_retrieval(self._active, self._trial, self._answered, self._case, self._ended_trial,
+                                       self._ended_step, self._reason, trial, step, done, asking, to_retrieve)  # fmt: skip
+        if n_retrieve:
+            self._start(self.retriever.retrieve(obs, to_retrieve[:n_retrieve]), trial)
         suggestion = np.full((self.n_fields, N_ATTACKERS), NO_SUGGESTION, dtype=np.int64)
-        field, robot = np.nonzero(asking & self._active[:, None])
-        if len(field):
-            # The two robots of a field have different roles: no index repeats below.
-            role = self._role_of_robot[field, robot]
-            case = self._case[field]
-            ball, ball_vel, pos, holder = (np.asarray(a) for a in (obs.ball, obs.ball_vel, obs.pos, obs.holder))
-
-            def next_steps() -> np.ndarray:
-                return self._actions[case, role, self._cursor[field, role]]
-
-            # A GET_BALL step offered to the robot that holds the ball is already done: skipped.
-            done_already = (next_steps() == Action.GET_BALL) & (holder[field] == robot)
-            while done_already.any():
-                self._cursor[field[done_already], role[done_already]] += 1
-                done_already &= next_steps() == Action.GET_BALL
-            next_step = next_steps()
-            left = next_step != NO_SUGGESTION
-            # Any other step the robot may not choose now ends its role's sequence (it gets no suggestion).
-            playable = left & np.array(
-                [availability.is_available(availability.available_mask(ball, ball_vel, pos, holder, f, r), a)
-                 for f, r, a in zip(field.tolist(), robot.tolist(), next_step.tolist())], dtype=bool,
-            )  # fmt: skip
-            suggestion[field[playable], robot[playable]] = next_step[playable]
-            self._cursor[field[playable], role[playable]] += 1
-            dropped = left & ~playable
-            self._cursor[field[dropped], role[dropped]] = self._lengths[case[dropped], role[dropped]]
-            used_up = np.flatnonzero(self._active & np.all(self._cursor >= self._lengths[self._case], axis=1))
-            self._ended_trial[used_up] = trial[used_up]
-            self._ended_step[used_up] = step[used_up]
-            for f in used_up:
-                self._reason[f] = _ENDED_THIS_TICK
-            self._active[used_up] = False
+        ball, ball_vel, pos = (np.asarray(a, dtype=float) for a in (obs.ball, obs.ball_vel, obs.pos))
+        _follow(self._actions, self._lengths, self._active, self._case, self._role_of_robot, self._cursor,
+                self._answered, self._ended_trial, self._ended_step, self._reason, asking, trial, step,
+                ball, ball_vel, pos, np.asarray(obs.holder, dtype=np.int64), suggestion)  # fmt: skip
         return suggestion
+
+    def warm_up(self) -> None:
+        """Load the compiled code of a question (bookkeeping and retrieval) with a throwaway tracker, so the first real one is not slow."""
+        TeamCaseTracker(self.retriever, 1).suggest(Observation.still(), np.ones((1, N_ATTACKERS), dtype=bool))
 
     def end_trial(self, fields=None) -> None:
         """Drop the active case of ``fields`` (indices; default all): their trial ended."""
@@ -203,7 +184,10 @@ class TeamCaseTracker:
 
     def reason(self, field: int) -> str:
         """Why field ``field`` has no active case ("" if it has one)."""
-        return "" if self._active[field] else self._reason[field]
+        if self._active[field]:
+            return ""
+        code = int(self._reason[field])
+        return self._retrieval_text[field] if code == _BY_RETRIEVAL else _REASON_TEXT[code]
 
     @property
     def active(self) -> np.ndarray:
@@ -211,8 +195,9 @@ class TeamCaseTracker:
         return self._active.copy()
 
     def _start(self, retrieval: Retrieval, trial: np.ndarray) -> None:
+        self._reason[retrieval.fields] = _BY_RETRIEVAL
         for field, text in zip(retrieval.fields.tolist(), retrieval.reason_text):
-            self._reason[field] = text
+            self._retrieval_text[field] = text
         rows = retrieval.fields[retrieval.found]
         self._active[rows] = True
         self._case[rows] = retrieval.case_index[retrieval.found]
@@ -227,5 +212,71 @@ class TeamCaseTracker:
         self._active[rows] = False
         self._answered[rows] = False
         self._case[rows] = -1
-        for f in rows:
-            self._reason[f] = _TRIAL_ENDED
+        self._reason[rows] = _TRIAL_ENDED
+
+
+@njit
+def _before_retrieval(active, case_trial, answered, case, ended_trial, ended_step, reason, trial, step, done, asking,
+                      to_retrieve):  # fmt: skip
+    """Drop the cases of new or finished trials, apply the same-tick rule; the fields to retrieve for, their count.
+
+    ``asking`` loses the robots of finished trials; the fields that ask and
+    have no active case are written to ``to_retrieve``, except those whose
+    case ended at this very tick.
+    """
+    n_retrieve = 0
+    for f in range(len(active)):
+        if active[f] and (trial[f] != case_trial[f] or done[f]):  # as TeamCaseTracker._drop
+            active[f] = False
+            answered[f] = False
+            case[f] = -1
+            reason[f] = _TRIAL_ENDED
+        if done[f]:
+            asking[f, 0] = asking[f, 1] = False
+        if (asking[f, 0] or asking[f, 1]) and not active[f]:
+            if ended_trial[f] == trial[f] and ended_step[f] == step[f]:
+                reason[f] = _ENDED_THIS_TICK
+            else:
+                to_retrieve[n_retrieve] = f
+                n_retrieve += 1
+    return n_retrieve
+
+
+@njit
+def _follow(actions, lengths, active, case, role_of_robot, cursor, answered, ended_trial, ended_step, reason, asking,
+            trial, step, ball, ball_vel, pos, holder, suggestion):  # fmt: skip
+    """Each asking robot's next step of its role, in ``suggestion``; the cases used up end at this tick.
+
+    A GET_BALL step offered to the robot that holds the ball is already done:
+    skipped. Any other step the robot may not choose now ends its role's
+    sequence (it gets no suggestion).
+    """
+    followed = False
+    for f in range(len(active)):
+        if asking[f, 0] or asking[f, 1]:
+            answered[f] = active[f]
+        if not active[f]:
+            continue
+        c = case[f]
+        for robot in range(2):
+            if not asking[f, robot]:
+                continue
+            followed = True
+            role = role_of_robot[f, robot]
+            while actions[c, role, cursor[f, role]] == _GET_BALL and holder[f] == robot:
+                cursor[f, role] += 1
+            action = actions[c, role, cursor[f, role]]
+            if action == NO_SUGGESTION:
+                continue
+            if availability.is_available(availability.available_mask(ball, ball_vel, pos, holder, f, robot), action):
+                suggestion[f, robot] = action
+                cursor[f, role] += 1
+            else:
+                cursor[f, role] = lengths[c, role]
+    if followed:
+        for f in range(len(active)):
+            if active[f] and cursor[f, 0] >= lengths[case[f], 0] and cursor[f, 1] >= lengths[case[f], 1]:
+                ended_trial[f] = trial[f]
+                ended_step[f] = step[f]
+                reason[f] = _ENDED_THIS_TICK
+                active[f] = False

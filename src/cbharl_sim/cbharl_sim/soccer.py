@@ -255,6 +255,22 @@ class Observation:
         """The observation of field ``i`` alone (copies, B = 1)."""
         return Observation(**{f.name: getattr(self, f.name)[i : i + 1].copy() for f in dataclasses.fields(self)})
 
+    @classmethod
+    def still(cls) -> "Observation":
+        """A made-up observation of one field, everything at the centre spot, both attackers deciding.
+
+        With the dtypes of a FieldState's observation, so that a node can load its compiled code
+        with it before the first real state (a warm-up).
+        """
+        zeros = np.zeros(1, dtype=np.int64)
+        return cls(
+            ball=np.zeros((1, 2)), ball_vel=np.zeros((1, 2)), pos=np.zeros((1, 4, 2)), heading=np.zeros((1, 4)),
+            holder=np.full(1, -1, dtype=np.int64), action=np.zeros((1, 2), dtype=np.int64),
+            must_decide=np.ones((1, 2), dtype=bool), decision_step=np.zeros((1, 2), dtype=np.int64),
+            attack_direction=np.ones(1, dtype=np.int64), trial=zeros.copy(), step=zeros.copy(), outcome=zeros.copy(),
+            trial_return=np.zeros(1), done=np.zeros(1, dtype=bool),
+        )  # fmt: skip
+
 
 @dataclasses.dataclass(frozen=True)
 class StepResult:

@@ -105,6 +105,8 @@ class RetrievalNode(Node):
         case_base, path = load_cases(self._settings.value.case_file)
         self._case_base = case_base
         self._tracker = TeamCaseTracker(Retriever(case_base, self._config.value), 1)
+        self.get_logger().info("loading the retrieval kernel ...")  # numba: compiled once, then loaded from its cache
+        self._tracker.warm_up()
         self._trial: int | None = None  # trial of the previous question
         # Per robot: (state, _Answer, asked through the service) of its last question, for a repeated one.
         self._last: list[tuple | None] = [None] * N_ATTACKERS
