@@ -297,3 +297,35 @@ def test_generator_states_resume_exactly():
         assert np.array_equal(a.s.pos, b.s.pos) and np.array_equal(a.s.ball, b.s.ball)
         for batch in (a, b):
             batch.reset(np.flatnonzero(batch.s.done))
+
+
+def run_between_decisions(batch: SoccerBatch, commands: int, fast: bool, max_ticks: int) -> list[np.ndarray]:
+    """Random commands at each decision; between decisions either one step_until_decision call or step() per tick."""
+    rng = np.random.default_rng(5)
+    batch.reset()
+    s, history = batch.s, []
+    for _ in range(commands):
+        batch.reset(np.flatnonzero(s.done))
+        actions = random_commands(batch, rng)
+        if fast:
+            ticks = batch.step_until_decision(actions, max_ticks)
+        else:
+            batch.step(actions)
+            ticks = 1
+            while ticks < max_ticks and not (s.done.any() or (s.must_decide & ~s.done[:, None]).any()):
+                batch.step()
+                ticks += 1
+        history.append(np.concatenate([[ticks], s.pos.ravel(), s.ball.ravel(), s.outcome, s.holder, s.step, batch.arrays.cursor]))
+    return history
+
+
+@pytest.mark.parametrize("max_ticks", [1, 7, 10**6])
+def test_the_run_between_decisions_is_the_same_ticks_in_one_call(max_ticks):
+    # Three fields (one decides while the others play on), over many blocks of random draws.
+    slow = run_between_decisions(SoccerBatch(SimConfig(), 3, range(3)), 2500, False, max_ticks)
+    fast = run_between_decisions(SoccerBatch(SimConfig(), 3, range(3)), 2500, True, max_ticks)
+    assert all(np.array_equal(a, b) for a, b in zip(slow, fast))
+    ticks = np.array([h[0] for h in fast])
+    assert ticks.max() <= max_ticks and (max_ticks == 1 or ticks.max() > 1)
+    with pytest.raises(ValueError, match="max_ticks must be at least 1, got 0"):
+        SoccerBatch(SimConfig(), 3, [0]).step_until_decision(max_ticks=0)

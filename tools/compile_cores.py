@@ -7,9 +7,10 @@ numba compiles a function at its first call and caches the result (see
 for it: about 16 s for the experiment's loop, and a simulator node's first tick
 waits for its kernel. This plays a few trials through each path that calls
 compiled code from Python: the experiment engine (every algorithm and baseline,
-one worker), ``teams.play`` with every team (what the learner and simulator
-nodes call, one field at a time), and the PettingZoo environment. It prints one
-line with the time it took; run again on unchanged sources, it only loads.
+one worker), ``teams.play`` with every team and the lockstep run between two
+decisions (what the learner, retrieval and simulator nodes call, one field at a
+time), and the PettingZoo environment. It prints one line with the time it
+took; run again on unchanged sources, it only loads.
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ def main() -> int:
     retriever = Retriever(load_case_base())
     for algorithm in teams.ALGORITHMS:
         teams.play(SoccerBatch(SimConfig(), 0, [0]), teams.make_team(algorithm, 0, [0], retriever=retriever), 2)
+    lockstep = SoccerBatch(SimConfig(), 0, [0])  # the lockstep simulator node's run between decisions
+    lockstep.reset()
+    lockstep.step_until_decision(max_ticks=2)
     env = SoccerParallelEnv()
     observations, infos = env.reset(seed=0)
     rng = np.random.default_rng(0)

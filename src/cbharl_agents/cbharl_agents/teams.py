@@ -144,6 +144,9 @@ def make_team(
     return LearningTeam(heuristic, learners, tracker)
 
 
+UNTIL_DECISION = 2**31 - 1  # ticks: no limit (a trial's time limit ends it)
+
+
 def play(
     batch: SoccerBatch,
     team,
@@ -163,8 +166,10 @@ def play(
     obs = s.observation()
     while True:
         deciding = s.must_decide & ~s.done[:, None]
-        result = batch.step(team.act(obs, deciding) if deciding.any() else None)
-        ended = np.flatnonzero(result.ended)
+        was_done = s.done.copy()
+        # Every tick until the next decision or trial end in one compiled call, as the lockstep simulator node plays.
+        batch.step_until_decision(team.act(obs, deciding) if deciding.any() else None, max_ticks=UNTIL_DECISION)
+        ended = np.flatnonzero(s.done & ~was_done)
         if len(ended):
             team.end_trial(obs, ended)
             outcomes[ended, played[ended]] = s.outcome[ended]

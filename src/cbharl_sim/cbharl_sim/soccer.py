@@ -483,6 +483,29 @@ class SoccerBatch:
         self.refill_used_up()
         return StepResult(reward=reward, ended=s.done & ~was_done, decide=s.must_decide.copy())
 
+    def step_until_decision(self, actions: np.ndarray | None = None, max_ticks: int = 1) -> int:
+        """:meth:`step`, then more ticks in compiled code while nothing happens; the number of ticks.
+
+        It stops after the tick at which an attacker of a running field must
+        decide or a field's trial ends, or after ``max_ticks`` ticks (at least
+        one): the same trajectory as calling :meth:`step` (``actions`` on the
+        first tick only) until one of these, one call instead of one per tick
+        (the lockstep simulator's run between two decisions).
+        """
+        if max_ticks < 1:
+            raise ValueError(f"max_ticks must be at least 1, got {max_ticks}")
+        s = self.s
+        if actions is not None:
+            self.command(actions)
+        was_done = s.done.copy()
+        reward = np.zeros(self.n_fields)
+        ticks = 0
+        while True:  # the compiled loop stops for new draws too; those are drawn here, as step draws them
+            ticks += kernel.advance_until_decision(self.params, self.arrays, reward, max_ticks - ticks)
+            self.refill_used_up()
+            if ticks >= max_ticks or (s.done & ~was_done).any() or (s.must_decide & ~s.done[:, None]).any():
+                return ticks
+
     def command(self, actions: np.ndarray) -> None:
         """Apply commands without ticking: ``actions`` as in :meth:`step` (checked the same way)."""
         s = self.s

@@ -447,6 +447,31 @@ def advance(p, b, reward):
 
 
 @njit
+def advance_until_decision(p, b, reward, max_ticks):
+    """:func:`advance`, tick after tick (at least one), until a robot of a running field must decide, a
+    field's trial ends, a field's block of draws is used up (new draws are Python's), or ``max_ticks``;
+    the number of ticks. ``reward`` is the last tick's."""
+    n = b.done.shape[0]
+    block = b.uniform.shape[1]
+    was_done = b.done.copy()
+    ticks = 0
+    while ticks < max_ticks or ticks == 0:
+        advance(p, b, reward)
+        ticks += 1
+        running = 0
+        for i in range(n):
+            if b.cursor[i] == block or (b.done[i] and not was_done[i]):
+                return ticks
+            if not b.done[i]:
+                running += 1
+                if b.must_decide[i, 0] or b.must_decide[i, 1]:
+                    return ticks
+        if running == 0:
+            return ticks
+    return ticks
+
+
+@njit
 def apply_command(b, i, robot, a):
     """Attacker ``robot`` of field ``i`` of ``b`` (:data:`BatchArrays`) starts action ``a``: what an accepted command does.
 
