@@ -1,6 +1,6 @@
 """The whole graph through the launcher: nodes as processes, names, Ctrl-C, namespaces, lockstep equivalence, faults.
 
-Nine launcher runs go at once (their graphs are latency-bound, so together they take
+Ten launcher runs go at once (their graphs are latency-bound, so together they take
 about as long as the slowest), each under its own namespace but one. The six that play
 share the test's ROS domain: that they do not disturb each other is itself part of the
 test. The three that SIGKILL nodes (``dies``, ``kills``, ``sim_restart``) each have a
@@ -22,6 +22,8 @@ graphs' UDP.
 * ``eq_<algorithm>``: 50 lockstep trials of q, haql, cbhaql and cbr, which must equal
   ``teams.make_team`` + ``teams.play`` in-process (outcomes; final Q-tables from the
   learners' checkpoints), with zero retrieval timeouts.
+* ``eq_composed``: CB-HAQL with ``--compose --executor events`` (every node in one
+  process): the same 50 trials as ``eq_cbhaql``.
 * ``eq_resume``: CB-HAQL with ``--respawn``; learner attacker1 is stopped (SIGINT: it
   saves its checkpoint) after 15 trials and restarted by the launcher with
   ``resume``: the run still equals the uninterrupted in-process one.
@@ -83,8 +85,8 @@ KILL_ROUNDS = 3  # each kills both learners
 TRIALS_BETWEEN_KILLS = 2  # the respawned learners must have played (and saved) before the next round
 SIM_RESTART_TRIALS = 20
 SIM_KILL_AFTER = 10
-# [s] for all runs together (two cores, nine graphs: 70-90 s with warm caches; in a fresh
-# clone, where 36 node processes start at once, more than 170 s was seen): well inside the
+# [s] for all runs together (two cores, ten graphs: 70-90 s with warm caches; in a fresh
+# clone, where 37 node processes start at once, more than 170 s was seen): well inside the
 # module's timeout, so that a hang fails with what each launcher was doing.
 DEADLINE = 360.0
 CLOSE_TIMEOUT = 30.0  # [s] for the test's own ROS nodes to close (see Fast-DDS#6502 above) before the run is ended
@@ -204,6 +206,8 @@ def runs(tmp_path_factory, capture):
     for algorithm in ALGORITHMS:
         all_runs[algorithm] = Run(algorithm, base / algorithm, "--algorithm", algorithm, "--trials", str(EQ_TRIALS),
                                   "--namespace", f"eq_{algorithm}")  # fmt: skip
+    all_runs["composed"] = Run("composed", base / "composed", "--algorithm", "cbhaql", "--trials", str(EQ_TRIALS),
+                               "--namespace", "eq_composed", "--compose", "--executor", "events")  # fmt: skip
     all_runs["resume"] = Run("resume", base / "resume", "--algorithm", "cbhaql", "--trials", str(EQ_TRIALS),
                              "--namespace", "eq_resume", "--respawn")  # fmt: skip
     all_runs["dies"] = Run("dies", base / "dies", "--algorithm", "q", "--trials", "1000", "--namespace", "dies",
@@ -423,6 +427,19 @@ def test_lockstep_graph_equals_the_in_process_team(runs, algorithm):
     assert len(rows) == EQ_TRIALS
     if algorithm in ("cbhaql", "cbr"):
         assert sum(int(row["cases_found_attacker1"] or 0) for row in rows) > 0  # the service did answer from cases
+
+
+def test_the_graph_in_one_process_equals_the_in_process_team(runs):
+    run = runs["composed"]
+    rows = assert_equal_to_in_process(run, "cbhaql")  # the learners' final checkpoints are written too
+    assert len(rows) == EQ_TRIALS and sum(int(row["cases_found_attacker1"] or 0) for row in rows) > 0
+    assert list(run.pids()) == ["container"], run.output
+    nodes = json.loads((run.out / "run.json").read_text())["nodes"]
+    # Four ROS nodes in one process, each telling its own parameters through its own service.
+    assert {name: node["process"] for name, node in nodes.items()} == dict.fromkeys(
+        ("simulator", "retrieval", "learner_attacker1", "learner_attacker2"), "container")
+    assert nodes["simulator"]["parameters"]["start_paused"] is True
+    assert nodes["learner_attacker2"]["parameters"]["algorithm"] == "cbhaql"
 
 
 def test_a_learner_resumed_from_its_checkpoint_changes_nothing(runs):

@@ -1,7 +1,7 @@
 """Benchmark of the lockstep graph with CB-HAQL: decisions per second, beside a bare rclpy round trip.
 
     tools/wsrun .venv/bin/python tools/bench_graph.py [--trials N] [--seed S] [--round-trips R]
-        [--executors single,events] [--idle-seconds 10]
+        [--executors single,events,composed:single,composed:events] [--idle-seconds 10]
 
 1. A bare rclpy round trip, measured in this run: std_msgs/Float64 ping-pong between
    this process and an echo process (``python tools/bench_graph.py pong``), reliable,
@@ -14,14 +14,15 @@
    in-process trajectory, so the same trials replayed in-process give the number of
    decision ticks and the pure compute of each part. Printed: the wall time of a
    decision tick in the graph; the learners' mean state -> command time (their
-   LearningStats) and within it the /retrieve_case round trip; the rest (command ->
+   LearningStats) and within it the wait for the team's case suggestion; the rest (command ->
    next deciding state: the simulator's ticks, publishing and the transport); and,
    beside each, the compute the same work takes in-process.
-4. 2 and 3 for each executor of ``--executors`` (the nodes' ``executor`` setting), and
-   each node's idle CPU with that executor: the four nodes started on their own
-   (simulator in lockstep, paused through ``/simulator/pause``; retrieval; two CB-HAQL
-   learners), then utime + stime of each process from ``/proc/<pid>/stat`` over
-   ``--idle-seconds``, in % of one core.
+4. 2 and 3 for each graph of ``--executors``: a process per node with each executor (the
+   nodes' ``executor`` setting), and ``composed:EXECUTOR``, every node in one process
+   (the launcher's ``--compose``); and each node's idle CPU there: the four nodes
+   started on their own, or in one container (simulator in lockstep, paused through
+   ``/simulator/pause``; retrieval; two CB-HAQL learners), then utime + stime of each
+   process from ``/proc/<pid>/stat`` over ``--idle-seconds``, in % of one core.
 
 Targets (issue): >= 1,000 decisions/s and >= 25% of the bare round-trip rate.
 """
@@ -144,7 +145,7 @@ def replay(seed: int, trials: int) -> dict:
     team = teams.make_team("cbhaql", seed, [0], retriever=Retriever(load_case_base(), RetrievalConfig()))
     batch = SoccerBatch(SimConfig(), seed, [0])
     counts = {"decision_ticks": 0, "decisions": 0, "ticks": 0, "act": 0.0, "step": 0.0}
-    act, step = team.act, batch.step
+    act, step = team.act, batch.step_until_decision
     states = []
 
     def timed_act(obs, deciding):
@@ -157,14 +158,14 @@ def replay(seed: int, trials: int) -> dict:
             states.append(field_state_msg(batch.s, 0, 0.05, time_msg(0.0)))
         return out
 
-    def timed_step(actions=None):
+    def timed_step(actions=None, max_ticks=1):
         start = time.perf_counter()
-        out = step(actions)
+        ticks = step(actions, max_ticks)
         counts["step"] += time.perf_counter() - start
-        counts["ticks"] += 1
-        return out
+        counts["ticks"] += ticks
+        return ticks
 
-    team.act, batch.step = timed_act, timed_step
+    team.act, batch.step_until_decision = timed_act, timed_step
     teams.play(batch, team, trials)
     # Message work per decision tick: building the state (simulator), reading it back (learner, service).
     start = time.perf_counter()
@@ -193,21 +194,27 @@ def cpu_seconds(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def idle_cpu(executor: str, seconds: float, folder: Path) -> dict[str, float]:
-    """Each node's CPU while the graph is up and idle (simulator paused), in % of one core, with ``executor``."""
+def idle_cpu(executor: str, seconds: float, folder: Path, compose: bool = False) -> dict[str, float]:
+    """Each node's CPU while the graph is up and idle (simulator paused), in % of one core, with ``executor``;
+    with ``compose``, the one container process's."""
     import rclpy
     from std_srvs.srv import Trigger
 
-    procs, logs = {}, {}
+    procs, logs, argvs = {}, {}, {}
     try:
         for name, module, ros_args, _ in IDLE_NODES:
-            logs[name] = folder / f"idle-{executor}-{name}.log"
             params = ["-p", f"executor:={executor}", "-p", "mode:=lockstep"] + (["-p", "algorithm:=cbhaql"] if "learner" in name else [])
+            argvs[name] = [module, "--ros-args", *ros_args, *params]
+        if compose:
+            argvs = {"container": ["cbharl_sim.ros.container"] + [w for argv in argvs.values() for w in ("--node", *argv)]}
+        for name, argv in argvs.items():
+            logs[name] = folder / f"idle-{executor}-{name}.log"
             with logs[name].open("w") as log:
-                procs[name] = subprocess.Popen([sys.executable, "-m", module, "--ros-args", *ros_args, *params], stdin=subprocess.DEVNULL,
-                                               stdout=log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+                procs[name] = subprocess.Popen([sys.executable, "-m", *argv], stdin=subprocess.DEVNULL, stdout=log,
+                                               stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
         deadline = time.monotonic() + 120
-        for name, _, _, ready in IDLE_NODES:
+        for node_name, _, _, ready in IDLE_NODES:
+            name = "container" if compose else node_name
             while ready not in logs[name].read_text():
                 if time.monotonic() > deadline or procs[name].poll() is not None:
                     raise RuntimeError(f"{name} did not start:\n{logs[name].read_text()}")
@@ -233,9 +240,10 @@ def idle_cpu(executor: str, seconds: float, folder: Path) -> dict[str, float]:
 
 
 # ------------------------------------------------------------------ the graph
-def run_graph(seed: int, trials: int, out: Path, executor: str = "single") -> tuple[list[dict], float]:
+def run_graph(seed: int, trials: int, out: Path, executor: str = "single", compose: bool = False) -> tuple[list[dict], float]:
     argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--trials",
             str(trials), "--seed", str(seed), "--out", str(out), "--quiet", "--executor", executor]  # fmt: skip
+    argv += ["--compose"] if compose else []
     proc = child(argv, text=True)
     try:
         output, _ = proc.communicate(timeout=60 + 2.0 * trials)
@@ -257,7 +265,9 @@ def main() -> int:
     parser.add_argument("--trials", type=int, default=200)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--round-trips", type=int, default=3000)
-    parser.add_argument("--executors", default="single,events", help="the nodes' executors to measure, comma-separated")
+    parser.add_argument("--executors", default="single,events,composed:single,composed:events",
+                        help="the graphs to measure, comma-separated: the nodes' executor, composed:EXECUTOR for the "
+                             "launcher's --compose (every node in one process)")  # fmt: skip
     parser.add_argument("--idle-seconds", type=float, default=10.0, help="idle CPU measured over this long (0: not measured)")
     args = parser.parse_args()
     executors = [e.strip() for e in args.executors.split(",") if e.strip()]
@@ -278,13 +288,14 @@ def main() -> int:
     print(f"lockstep graph, CB-HAQL, seed {args.seed}, {args.trials} trials, executors {', '.join(executors)} "
           f"(load average at start {os.getloadavg()[0]:.2f}):")
     print(f"  bare rclpy round trip  {summary(bare)}   (std_msgs ping-pong, two processes, same run)")
-    for executor in executors:
+    for setup in executors:
+        compose, executor = setup.startswith("composed:"), setup.removeprefix("composed:")
         with tempfile.TemporaryDirectory(prefix="bench_graph_") as tmp:
-            rows, _ = run_graph(args.seed, args.trials, Path(tmp) / "run", executor)
+            rows, _ = run_graph(args.seed, args.trials, Path(tmp) / "run", executor, compose)
             load = os.getloadavg()[0]
-            idle = idle_cpu(executor, args.idle_seconds, Path(tmp)) if args.idle_seconds > 0 else {}
+            idle = idle_cpu(executor, args.idle_seconds, Path(tmp), compose) if args.idle_seconds > 0 else {}
         print()
-        report(executor, rows, counts, bare, bare_rate, load, idle, args.idle_seconds)
+        report(setup, rows, counts, bare, bare_rate, load, idle, args.idle_seconds)
     return 0
 
 
@@ -306,7 +317,9 @@ def report(executor: str, rows: list[dict], counts: dict, bare: np.ndarray, bare
     learner, service = mean("decision_latency_ms"), mean("retrieval_latency_ms")
     per_tick = counts["decisions"] / counts["decision_ticks"]
     ticks_per_dt = counts["ticks"] / counts["decision_ticks"]
-    print(f"executor {executor} (load average after the graph run {load:.2f}):")
+    where = "every node in one process (--compose), executor " + executor.removeprefix("composed:") if executor.startswith("composed:") \
+        else f"a process per node, executor {executor}"
+    print(f"{where} (load average after the graph run {load:.2f}):")
     print(f"  decisions/s            {rate:7.0f}   ({decisions} commands in {t1 - t0:.1f} s, after the first trial)")
     print(f"  decisions / round trips  {rate / bare_rate:5.1%}   (targets: >= {TARGET_RATE:,.0f} decisions/s, "
           f">= {TARGET_SHARE:.0%} of the round-trip rate: {'met' if rate >= TARGET_RATE and rate >= TARGET_SHARE * bare_rate else 'not met'})")  # fmt: skip
@@ -318,7 +331,7 @@ def report(executor: str, rows: list[dict], counts: dict, bare: np.ndarray, bare
         ("wall time of a decision tick in the graph", tick_wall, counts["act"] / counts["decision_ticks"]
          + counts["step"] / counts["decision_ticks"], "in-process: both robots decide + the ticks"),
         ("  learner: state in -> command out", learner, counts["act"] / counts["decisions"], "in-process: one robot's decision"),
-        ("    of which /retrieve_case round trip", service, None, ""),
+        ("    of which waiting for the case suggestion", service, None, ""),
         ("  the rest: command -> next deciding state", tick_wall - learner, counts["step"] / counts["decision_ticks"]
          + counts["build_msg"], "in-process: the ticks + building the FieldState"),
         ("  reading a FieldState back (per node)", None, counts["read_msg"], "observation_from_msg"),

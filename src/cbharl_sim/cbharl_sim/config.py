@@ -192,3 +192,7 @@ class SimulatorSettings:
     )
     markers_hz: float = setting(5.0, "Rate of /field_markers for RViz, in wall-clock time; 0 turns them off", low=0.0, high=30.0)
     max_trials: int = setting(0, "Stop ticking after this many trials (0: never)", low=0, high=10_000_000)
+    start_paused: bool = setting(
+        False, "Start paused: no tick until /simulator/resume (for a graph whose nodes all start at once, in one container)",
+        read_only=True,
+    )

@@ -13,6 +13,7 @@
     command_timeout: 0.5  # Wall-clock time a deciding robot may go without a command before it is reported on /diagnostics and in the log (realtime: it stands still meanwhile; lockstep: the simulator waits) [s]; a number >= 0.05 and <= 60
     markers_hz: 5.0  # Rate of /field_markers for RViz, in wall-clock time; 0 turns them off; a number >= 0 and <= 30
     max_trials: 0  # Stop ticking after this many trials (0: never); an integer >= 0 and <= 10000000
+    start_paused: false  # Start paused: no tick until /simulator/resume (for a graph whose nodes all start at once, in one container); true or false
     # --- SimConfig ---
     dt: 0.05  # Length of one simulator tick [s]; a number >= 0.005 and <= 0.05
     time_limit: 60.0  # Simulated time after which a trial ends as timeout [s]; a number >= 5 and <= 600

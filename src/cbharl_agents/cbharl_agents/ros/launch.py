@@ -72,6 +72,7 @@ from cbharl_sim.config import NodeSettings, SimConfig, SimulatorSettings
 from cbharl_sim.inputs import InputFileError, read_input
 from cbharl_sim.params_files import ParamsFileError, applies, params_file_sections
 from cbharl_sim.settings import SettingError, add_options, build, describe, setting, setting_of
+from cbharl_sim.ros import container
 from cbharl_sim.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES, Outcome
 
@@ -94,6 +95,7 @@ NODE_SETTINGS = {  # node -> the settings dataclasses it declares as parameters
     "retrieval": (RetrievalNodeSettings, RetrievalConfig),
     "learner": (LearnerNodeSettings, LearnerConfig),
 }
+CONTAINER, CONTAINER_MODULE = container.PROGRAM, container.__name__  # --compose: the one process
 STARTED_LINE = "started {name} (pid {pid})"  # said at each start of a node; read back by started_pids
 
 
@@ -142,6 +144,9 @@ class LaunchSettings:
         "The rclpy executor of every node (single: SingleThreadedExecutor; events: the experimental EventsExecutor)"))  # fmt: skip
     out: str = setting("", "Output folder (empty: results/<algorithm>-seed<seed>)")
     namespace: str = setting("", "Run the whole graph under this extra namespace (empty: none)")
+    compose: bool = setting(False, (
+        "Run every node in one process, on one executor (a container, as ROS 2 composition: cbharl_sim.ros.container): "
+        "the same graph, about three times faster in lockstep with --executor events; no node can be respawned alone"))
     respawn: bool = setting(False, "Start a node that dies again (a learner resumes from its checkpoint) instead of stopping")
     max_respawns: int = setting(MAX_RESPAWNS, "With --respawn: start each node again at most this many times", low=0,
                                 high=1_000_000)  # fmt: skip
@@ -243,10 +248,11 @@ class NodeSpec:
 
 
 class Child:
-    """A running node process."""
+    """A running node process, or a container of several nodes (``members``)."""
 
-    def __init__(self, spec: NodeSpec, argv: list[str], proc: subprocess.Popen) -> None:
+    def __init__(self, spec: NodeSpec, argv: list[str], proc: subprocess.Popen, members: list[NodeSpec] | None = None) -> None:
         self.spec, self.argv, self.proc = spec, argv, proc
+        self.members = members or [spec]
         self.respawns = 0
         self.resumes: list[dict] = []  # learners: per respawn, what it resumed from (trials learned before, checkpoint's)
         self.exit_codes: list[int] = []  # of the processes before the current one
@@ -357,6 +363,7 @@ class Launcher:
         self.results_seen = WriterWatch()  # another simulator's results on this graph's topic
         self.stats_seen = [WriterWatch() for _ in range(N_ATTACKERS)]
         self.expected_nodes: collections.Counter = collections.Counter()  # node name -> processes of it started
+        self.host: dict[str, str] = {}  # node spec name -> the child running it (itself, or the container)
         self.names_checked = 0.0
         self.respawned_at: list[list[int]] = [[] for _ in range(N_ATTACKERS)]  # per learner: results played at each respawn
         self.sim_restarted_at: list[int] = []  # results played at each respawn of the simulator
@@ -369,6 +376,8 @@ class Launcher:
         ns = self.ns
         sim = {"executor": a.executor, "mode": a.mode, "seed": a.seed, "session": a.session, "max_trials": a.trials, "rate_hz": float(a.rate_hz)}
         sim["markers_hz"] = float(a.markers_hz)
+        if a.compose:
+            sim["start_paused"] = True  # every node starts at once: the simulator waits for the resume
         specs = [NodeSpec("simulator", "cbharl_sim.ros.simulator_node", ns, sim, list(a.sim_params))]
         if a.algorithm in CASE_ALGORITHMS:
             retrieval = {"executor": a.executor} | ({"case_file": a.case_file} if a.case_file else {})
@@ -384,7 +393,8 @@ class Launcher:
             )  # fmt: skip
         return specs
 
-    def argv(self, spec: NodeSpec) -> list[str]:
+    def ros_args(self, spec: NodeSpec) -> list[str]:
+        """Node ``spec``'s ``--ros-args`` (its params file written first)."""
         params_file = self.out / "params" / f"{spec.name}.yaml"
         atomic_write_text(params_file, params_yaml(spec.params))
         ros_args = ["--ros-args"]
@@ -393,10 +403,19 @@ class Launcher:
         ros_args += remap_args(self.ns) + ["--params-file", str(params_file)]
         for extra in spec.extra_params_files:
             ros_args += ["--params-file", str(pathlib.Path(extra).resolve())]
-        return [sys.executable, "-c", _CHILD, spec.module, *ros_args]
+        return ros_args
 
-    def start(self, spec: NodeSpec) -> Child:
-        argv = self.argv(spec)
+    def argv(self, spec: NodeSpec) -> list[str]:
+        return [sys.executable, "-c", _CHILD, spec.module, *self.ros_args(spec)]
+
+    def start(self, spec: NodeSpec, members: list[NodeSpec] | None = None) -> Child:
+        """Start node ``spec``'s process; or, with ``members``, one container (``spec``) running those nodes."""
+        if members is None:
+            argv = self.argv(spec)
+        else:
+            argv = [sys.executable, "-c", _CHILD, spec.module]
+            for member in members:
+                argv += [container.NODE_OPTION, member.module, *self.ros_args(member)]
         log = open(self.out / "logs" / f"{spec.name}.log", "ab")  # noqa: SIM115 - kept by the child
         try:
             proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT, env=self.env,
@@ -405,10 +424,12 @@ class Launcher:
             log.close()
         child = self.children.get(spec.name)
         if child is None:
-            child = self.children[spec.name] = Child(spec, argv, proc)
+            child = self.children[spec.name] = Child(spec, argv, proc, members)
         else:
             child.argv, child.proc = argv, proc
-        self.expected_nodes[self.node_name(spec)] += 1
+        for member in child.members:
+            self.expected_nodes[self.node_name(member)] += 1
+            self.host[member.name] = spec.name
         self.say(STARTED_LINE.format(name=spec.name, pid=proc.pid))
         return child
 
@@ -432,7 +453,7 @@ class Launcher:
         while pending and time.monotonic() < deadline and not self.interrupted and not self.failed:
             for name, entry in list(pending.items()):
                 spec, client, names, future = entry
-                if self.children[name].proc.poll() is not None:
+                if self.children[self.host[name]].proc.poll() is not None:
                     self.node.destroy_client(client)
                     del pending[name]  # check_children says why
                 elif future is None and client.service_is_ready():
@@ -456,7 +477,8 @@ class Launcher:
         said = self.in_force.get(name)
         if said is not None:
             return said[cls.__name__]
-        spec = self.children[name].spec if name in self.children else next(s for s in self.specs() if s.name == name)
+        running = [m for child in self.children.values() for m in child.members if m.name == name]
+        spec = running[0] if running else next(s for s in self.specs() if s.name == name)
         fields = {s.name for s in describe(cls)}
         return dataclasses.asdict(cls()) | {k: v for k, v in spec.params.items() if k in fields}
 
@@ -610,7 +632,7 @@ class Launcher:
         )
         expected = self.expected_nodes + collections.Counter({f"{self.ns}/launcher": 1})
         taken = [name for name in node_names(self.ns, self.args.algorithm) if present[name] > expected[name]]
-        started = set(self.children)
+        started = set(self.host)
         sim, retrieval = int("simulator" in started), int("retrieval" in started)
         endpoints = [(self.node.count_publishers, self.result_sub.topic_name, sim, "a simulator publishing"),
                      (self.node.count_services, self.pause_name, sim, "a simulator serving"),
@@ -816,7 +838,7 @@ class Launcher:
                 return False
             if self.failed:
                 return False
-            for name in watch:
+            for name in dict.fromkeys(self.host[node] for node in watch):  # a container once
                 code = self.children[name].proc.poll()
                 if code is not None:
                     if self.refused(name, code):
@@ -905,7 +927,23 @@ class Launcher:
         def learners_up() -> bool:
             return all(sub.get_publisher_count() > 0 for sub in self.stats_subs)
 
-        if a.mode == "lockstep":
+        if a.compose:
+            # Every node at once, in one process; the simulator starts paused until every node is seen.
+            self.start(NodeSpec(CONTAINER, CONTAINER_MODULE, "", {}), list(specs.values()))
+            if not self.wait_until(simulator_up, "the simulator", START_TIMEOUT, ["simulator"]):
+                return 1
+            if service and not self.wait_until(self.service.service_is_ready, "the retrieval service", START_TIMEOUT, service):
+                return 1
+            if not self.wait_until(self.resume.service_is_ready, "the simulator", START_TIMEOUT, ["simulator"]):
+                return 1
+            if not self.wait_until(learners_up, "the learners", START_TIMEOUT, learners):
+                return 1
+            self.spin_for(DISCOVERY_SETTLE)
+            self.ask_parameters(list(specs.values()))
+            self.resumed = True
+            if not self.call(self.resume):
+                return 1
+        elif a.mode == "lockstep":
             # Nothing moves before the attackers answer: the simulator (and the service) first, then the learners.
             for name in ["simulator", *service]:
                 self.start(specs[name])
@@ -1037,11 +1075,13 @@ class Launcher:
                            for name in (spec.name for spec in self.specs())},  # fmt: skip
                 "extra_params_files": {"simulator": a.sim_params, "learner": a.learner_params, "retrieval": a.retrieval_params},
             },
+            # Per node; "process": the child process that runs it (itself, or the container of --compose).
             "nodes": {
-                name: {"argv": child.argv, "pid": child.proc.pid, "exit_codes": child.all_exit_codes(), "respawns": child.respawns,
-                       "parameters": {k: v for values in self.in_force.get(name, {}).values() for k, v in values.items()}}
+                node.name: {"process": name, "argv": child.argv, "pid": child.proc.pid, "exit_codes": child.all_exit_codes(),
+                            "respawns": child.respawns,
+                            "parameters": {k: v for values in self.in_force.get(node.name, {}).values() for k, v in values.items()}}
                 | ({"resumes": child.resumes} if child.resumes else {})
-                for name, child in self.children.items()
+                for name, child in self.children.items() for node in child.members
             },
             "files": files,
         }
@@ -1138,6 +1178,8 @@ def parse_args(argv: list[str] | None) -> LaunchSettings:
         except InvalidNamespaceException as err:
             reason = re.sub(r": '[^']*'\s*\^?$", "", " ".join(str(err).split()).split(": ", 1)[-1])
             parser_.error(f"--namespace {args.namespace!r} is not a ROS namespace ({reason})")
+    if args.compose and args.respawn:
+        parser_.error("--compose runs every node in one process, so none can be respawned alone: drop --respawn or --compose")
     if args.quiet:
         args = dataclasses.replace(args, no_progress=True)
     return args

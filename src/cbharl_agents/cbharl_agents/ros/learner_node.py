@@ -52,7 +52,7 @@ from cbharl_agents.learner_protocol import WARNING_THROTTLE, LearnerProtocol
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
 from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import run_node
+from cbharl_sim.ros.run import Component, run_nodes
 from cbharl_sim.ros.scripted_attacker_node import robot_index
 from cbharl_sim.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
@@ -62,8 +62,8 @@ DIAGNOSTICS_PERIOD = 1.0  # [s]
 
 
 class LearnerNode(Node):
-    def __init__(self) -> None:
-        super().__init__(graph.LEARNER_NODE)
+    def __init__(self, **options) -> None:
+        super().__init__(graph.LEARNER_NODE, **options)  # options: rclpy's, e.g. cli_args in a container
         self._settings = ParameterBinding(self, LearnerNodeSettings)
         self._config = ParameterBinding(self, LearnerConfig, self._on_config)
         st = self._settings.value
@@ -330,10 +330,14 @@ class LearnerNode(Node):
             self.context.try_shutdown()
 
 
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+#: ValueError: no attacker namespace; CheckpointError: a checkpoint that does not load.
+COMPONENT = Component("learner", LearnerNode, refusal_errors=(ValueError, CheckpointError),
+                      before_destroy=LearnerNode.save_final_checkpoint)  # fmt: skip
+
+
 def main(args: list[str] | None = None) -> None:
-    # ValueError: no attacker namespace; CheckpointError: a checkpoint that does not load.
-    run_node("learner", LearnerNode, args, refusal_errors=(ValueError, CheckpointError),
-             before_destroy=LearnerNode.save_final_checkpoint)  # fmt: skip
+    run_nodes(COMPONENT.program, [COMPONENT], args)
 
 
 if __name__ == "__main__":

@@ -61,7 +61,7 @@ from cbharl_cbr.tracker import NO_SUGGESTION, ActiveCase, TeamCaseTracker
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
 from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import run_node
+from cbharl_sim.ros.run import Component, run_nodes
 from cbharl_sim.settings import SettingError
 from cbharl_sim.vocabulary import ACTION_NONE, N_ATTACKERS, ROBOT_NAMES
 
@@ -97,8 +97,8 @@ def load_cases(case_file: str):
 
 
 class RetrievalNode(Node):
-    def __init__(self) -> None:
-        super().__init__(graph.RETRIEVAL_NODE)
+    def __init__(self, **options) -> None:
+        super().__init__(graph.RETRIEVAL_NODE, **options)  # options: rclpy's, e.g. cli_args in a container
         self._settings = ParameterBinding(self, RetrievalNodeSettings)
         self._config = ParameterBinding(self, RetrievalConfig, self._on_config)
         self._announce_large_file(self._settings.value.case_file)
@@ -228,8 +228,12 @@ class RetrievalNode(Node):
         return response
 
 
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+COMPONENT = Component("retrieval", RetrievalNode, bad_start_errors=(SettingError, CaseBaseError))
+
+
 def main(args: list[str] | None = None) -> None:
-    run_node("retrieval", RetrievalNode, args, bad_start_errors=(SettingError, CaseBaseError))
+    run_nodes(COMPONENT.program, [COMPONENT], args)
 
 
 if __name__ == "__main__":

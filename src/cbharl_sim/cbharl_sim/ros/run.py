@@ -31,6 +31,7 @@ reads the info's sequence numbers) sees nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import functools
 import os
@@ -141,14 +142,15 @@ def drop_message_info(node: Node) -> None:
             sub._callback_type = Subscription.CallbackType.MessageOnly
 
 
-def spin(node: Node, executor: Executor, kind: str) -> None:
-    """Spin ``node`` on ``executor`` (made by :func:`make_executor` for ``kind``) until its context shuts down."""
-    if kind == "events":
-        drop_message_info(node)
-    executor.add_node(node)
+def spin(nodes: list[Node], executor: Executor, kind: str) -> None:
+    """Spin ``nodes`` on ``executor`` (made by :func:`make_executor` for ``kind``) until their context shuts down."""
+    for node in nodes:
+        if kind == "events":
+            drop_message_info(node)
+        executor.add_node(node)
     if kind == "events":
         # EventsExecutor.spin() busy-waits when idle (a core at 100 %); spin_once(timeout) blocks on its queue.
-        while node.context.ok():
+        while nodes[0].context.ok():
             executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT)
     else:
         executor.spin()
@@ -167,6 +169,17 @@ def interrupt_once(_signum, _frame) -> None:
     raise KeyboardInterrupt
 
 
+@dataclasses.dataclass(frozen=True)
+class Component:
+    """A node as a program runs it: alone in its process (:func:`run_node`) or with others in one (:func:`run_nodes`)."""
+
+    program: str  # the name its one-line refusals start with
+    make_node: Callable[..., Node]  # in a process of several nodes, called with cli_args: the node's own --ros-args
+    bad_start_errors: tuple[type[BaseException], ...] = (SettingError,)  # raised by make_node: exit 2, one line
+    refusal_errors: tuple[type[BaseException], ...] = ()  # raised by make_node: exit 1, one line
+    before_destroy: Callable[[Node], None] | None = None  # runs after spinning, whatever ended it
+
+
 def run_node(
     program: str,
     make_node: Callable[[], Node],
@@ -178,47 +191,85 @@ def run_node(
     """Run ``make_node()`` until shutdown; ``before_destroy(node)`` runs after spinning, whatever ended it.
 
     ``bad_start_errors`` raised by ``make_node`` exit with code 2 (one line),
-    ``refusal_errors`` with code 1 (one line).
+    ``refusal_errors`` with code 1 (one line). ``args`` (default ``sys.argv``) are the process's.
+    """
+    run_nodes(program, [Component(program, make_node, bad_start_errors, refusal_errors, before_destroy)], args)
+
+
+def run_nodes(program: str, components: list[Component], args: list[str] | None = None,
+              node_args: list[list[str]] | None = None) -> None:  # fmt: skip
+    """Run the nodes of ``components`` in this process, on one executor, until shutdown (as :func:`run_node`).
+
+    ``node_args[k]``, if given, are component ``k``'s own ``--ros-args`` (its namespace, params files:
+    rclpy's ``cli_args`` of one node); ``args`` are then the process's alone. A refusal names the
+    component's program. Every node must use the same executor (its ``executor`` setting).
     """
     ros_env.apply_defaults(os.environ)
+    made: list[tuple[Component, Node]] = []
+    current = components[0]
     try:
-        sections = check_params_files(sys.argv if args is None else args)
+        own_args = node_args if node_args is not None else [sys.argv if args is None else args] * len(components)
+        sections = []
+        for current, argv in zip(components, own_args):
+            sections.append(check_params_files(argv))
+        current = Component(program, Node)
         signal.signal(signal.SIGINT, interrupt_once)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = make_node()
-        executor_kind = ParameterBinding(node, NodeSettings).value.executor
-        warn_unused_sections(sections, node)
-        check_overrides(node)
-        executor = make_executor(executor_kind, node.context)
+        kinds = []
+        for current, node_sections, argv in zip(components, sections, node_args or [None] * len(components)):
+            node = current.make_node() if argv is None else current.make_node(cli_args=argv)
+            made.append((current, node))
+            kinds.append(ParameterBinding(node, NodeSettings).value.executor)
+            warn_unused_sections(node_sections, node)
+            check_overrides(node)
+        current = Component(program, Node)
+        if len(set(kinds)) > 1:
+            raise SettingError("the nodes of one process share one executor; given " + ", ".join(
+                f"{node.get_fully_qualified_name()} executor={kind}" for (_, node), kind in zip(made, kinds)))
+        executor = make_executor(kinds[0], made[0][1].context)
         install_signal_handlers(SignalHandlerOptions.ALL)  # Ctrl-C from now on also wakes and ends the spin
     except KeyboardInterrupt:
         rclpy.try_shutdown()
-        print(f"{program}: interrupted while starting", file=sys.stderr)
+        print(f"{current.program}: interrupted while starting", file=sys.stderr)
         raise SystemExit(130) from None
     except _ROS_ARGS_ERRORS as err:
         rclpy.try_shutdown()
-        exit_on_setting_error(program, ros_error_line(err))
-    except bad_start_errors as err:
+        exit_on_setting_error(current.program, ros_error_line(err))
+    except current.bad_start_errors as err:
         rclpy.try_shutdown()
-        exit_on_setting_error(program, err)
-    except refusal_errors as err:
+        exit_on_setting_error(current.program, err)
+    except current.refusal_errors as err:
         rclpy.try_shutdown()
-        raise SystemExit(f"{program}: {err}") from None
+        raise SystemExit(f"{current.program}: {err}") from None
+    nodes = [node for _, node in made]
     try:
-        spin(node, executor, executor_kind)
+        spin(nodes, executor, kinds[0])
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
         # SIGINT/SIGTERM shut the context down while a callback ran (a publish on the invalid context,
         # a take on a destroyed subscription): rclpy raises then; that is the shutdown, not an error.
-        if node.context.ok():
+        if nodes[0].context.ok():
             raise
     finally:
         ignore_further_ctrl_c()
         try:
-            if before_destroy is not None:
-                before_destroy(node)
+            _before_destroy(made)
         finally:
             executor.shutdown()
-            node.destroy_node()
+            for node in nodes:
+                node.destroy_node()
             rclpy.try_shutdown()
+
+
+def _before_destroy(made: list[tuple[Component, Node]]) -> None:
+    """Each component's ``before_destroy``, all of them even if one raises (the first error is raised after)."""
+    error = None
+    for component, node in made:
+        if component.before_destroy is not None:
+            try:
+                component.before_destroy(node)
+            except Exception as err:  # noqa: BLE001 - the others must still save their state
+                error = error or err
+    if error is not None:
+        raise error

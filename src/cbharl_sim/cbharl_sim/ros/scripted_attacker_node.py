@@ -13,7 +13,7 @@ from rclpy.node import Node
 
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
-from cbharl_sim.ros.run import run_node
+from cbharl_sim.ros.run import Component, run_nodes
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES
 
@@ -30,8 +30,8 @@ def robot_index(namespace: str) -> int:
 
 
 class ScriptedAttackerNode(Node):
-    def __init__(self) -> None:
-        super().__init__("scripted_attacker")
+    def __init__(self, **options) -> None:
+        super().__init__("scripted_attacker", **options)  # options: rclpy's, e.g. cli_args in a container
         self._robot = robot_index(self.get_namespace())
         self._answered: tuple[int, int] | None = None  # (trial, decision step) already answered
         self._command_pub = self.create_publisher(RobotCommand, graph.COMMAND, graph.COMMAND_QOS)
@@ -52,8 +52,12 @@ class ScriptedAttackerNode(Node):
         self._answered = decision
 
 
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+COMPONENT = Component("scripted_attacker", ScriptedAttackerNode, bad_start_errors=(), refusal_errors=(ValueError,))
+
+
 def main(args: list[str] | None = None) -> None:
-    run_node("scripted_attacker", ScriptedAttackerNode, args, bad_start_errors=(), refusal_errors=(ValueError,))
+    run_nodes(COMPONENT.program, [COMPONENT], args)
 
 
 if __name__ == "__main__":

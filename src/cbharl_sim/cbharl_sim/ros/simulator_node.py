@@ -59,7 +59,7 @@ from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import field_state_msg, time_msg, trial_result_msg
 from cbharl_sim.ros.markers import marker_array
 from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import run_node
+from cbharl_sim.ros.run import Component, run_nodes
 from cbharl_sim.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.seeding import check_run_seed
 from cbharl_sim.settings import SettingError
@@ -97,14 +97,15 @@ def load_kernel(config: SimConfig, attack_direction: int = 1) -> float:
             break
         batch.step()
     batch.step()
+    batch.step_until_decision(max_ticks=2)  # the lockstep run between decisions
     return time.monotonic() - start
 
 
 class SimulatorNode(Node):
     """One field, ticked by a wall timer (realtime) or by the commands it waits for (lockstep)."""
 
-    def __init__(self) -> None:
-        super().__init__(graph.SIMULATOR_NODE)
+    def __init__(self, **options) -> None:
+        super().__init__(graph.SIMULATOR_NODE, **options)  # options: rclpy's, e.g. cli_args in a container
         if self.get_parameter("use_sim_time").value is True:
             raise SettingError(SIM_TIME_REFUSAL)
         self.add_on_set_parameters_callback(self._refuse_sim_time)
@@ -118,7 +119,7 @@ class SimulatorNode(Node):
         self._batch = SoccerBatch(self._config.value, st.seed, [st.session], st.attack_direction)
         self._pending: list[int | None] = [None] * N_ATTACKERS
         self._needs_reset = True  # the first tick starts trial 0
-        self._paused = False
+        self._paused = st.start_paused
         self._ticks = 0  # physics ticks since start: the simulated clock
         self._trials_done = 0
         self._last_publish = 0.0
@@ -318,7 +319,8 @@ class SimulatorNode(Node):
             self._tick()
             self._report_waiting()
             return
-        for _ in range(TICKS_PER_CALLBACK):
+        budget = TICKS_PER_CALLBACK
+        while budget > 0:
             if self._waiting():
                 if time.monotonic() - self._last_publish >= self._settings.value.republish_period:
                     if self._last_end is not None:
@@ -326,7 +328,7 @@ class SimulatorNode(Node):
                     self._publish_state()
                 self._report_waiting()
                 return
-            self._tick()
+            budget -= self._tick(budget)
             if self._paused or self._finished():
                 return
         self._wake()  # more to do: yield to other callbacks first
@@ -368,7 +370,9 @@ class SimulatorNode(Node):
     def _finished(self) -> bool:
         return self._needs_reset and self._played_out() is not None
 
-    def _tick(self) -> None:
+    def _tick(self, max_ticks: int = 1) -> int:
+        """One tick, or in lockstep (unless every tick is published) up to ``max_ticks`` until a robot must
+        decide or the trial ends (one compiled call); a reset counts as one. The ticks made."""
         batch, s = self._batch, self._batch.s
         if self._needs_reset:
             batch.reset([0])
@@ -376,16 +380,16 @@ class SimulatorNode(Node):
             self._pending = [None] * N_ATTACKERS
             self._note_waiting()
             self._publish_state()
-            return
+            return 1
         actions = np.full((1, N_ATTACKERS), -1, dtype=np.int64)
         for r in range(N_ATTACKERS):
             if self._pending[r] is not None:
                 actions[0, r] = self._pending[r]
                 self._pending[r] = None
-        result = batch.step(actions)
-        self._ticks += 1
-        ended = bool(result.ended[0])
         every_tick = not self._lockstep or self._settings.value.publish_every_tick
+        ticks = batch.step_until_decision(actions, 1 if every_tick else max_ticks)
+        self._ticks += ticks
+        ended = bool(s.done[0])  # the trial was running before these ticks
         if every_tick or ended or s.must_decide[0].any():
             self._publish_state()
         self._note_waiting()
@@ -398,6 +402,7 @@ class SimulatorNode(Node):
             )
             self._trials_done += 1
             self._needs_reset = True
+        return ticks
 
     def _note_waiting(self) -> None:
         """After a tick: start the wait of each robot that now must decide, end the others'."""
@@ -471,8 +476,12 @@ class SimulatorNode(Node):
         self._diag_pub.publish(array)
 
 
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+COMPONENT = Component("simulator", SimulatorNode)
+
+
 def main(args: list[str] | None = None) -> None:
-    run_node("simulator", SimulatorNode, args)
+    run_nodes(COMPONENT.program, [COMPONENT], args)
 
 
 if __name__ == "__main__":
