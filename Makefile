@@ -102,9 +102,12 @@ test-graph: setup
 
 # The whole graph (simulator, retrieval service, two learners) with CB-HAQL in lockstep:
 # results/cbhaql-seed1/ (per-trial CSV, Q-table checkpoints, learning curve, run.json); see docs/graph-and-launcher.md.
-RUN_TRIALS ?= 400
+# By default every node runs in one process on the events executor, the fastest graph (docs/speed.md);
+# RUN_GRAPH= make run starts a process per node, the launcher's default.
+RUN_TRIALS ?= 1000
+RUN_GRAPH ?= --compose --executor events
 run: setup
-	$(WSRUN) $(PY) -m cbharl_agents.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 --out results/cbhaql-seed1
+	$(WSRUN) $(PY) -m cbharl_agents.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 $(RUN_GRAPH) --out results/cbhaql-seed1
 
 # Long reliability checks, not part of `make test` (nor CI): the graph in realtime for
 # SOAK_MINUTES (RSS growth, late ticks), then 20 learner kills; figures in docs/reliability.md.

@@ -203,7 +203,8 @@ def idle_cpu(executor: str, seconds: float, folder: Path, compose: bool = False)
     procs, logs, argvs = {}, {}, {}
     try:
         for name, module, ros_args, _ in IDLE_NODES:
-            params = ["-p", f"executor:={executor}", "-p", "mode:=lockstep"] + (["-p", "algorithm:=cbhaql"] if "learner" in name else [])
+            params = ["-p", f"executor:={executor}"] + ([] if name == "retrieval" else ["-p", "mode:=lockstep"])
+            params += ["-p", "algorithm:=cbhaql"] if "learner" in name else []
             argvs[name] = [module, "--ros-args", *ros_args, *params]
         if compose:
             argvs = {"container": ["cbharl_sim.ros.container"] + [w for argv in argvs.values() for w in ("--node", *argv)]}
@@ -229,10 +230,16 @@ def idle_cpu(executor: str, seconds: float, folder: Path, compose: bool = False)
         node.destroy_node()
         rclpy.try_shutdown()
         time.sleep(2.0)  # settle: the learners' and the simulator's start-up work is done
+        for name, proc in procs.items():
+            if proc.poll() is not None:
+                raise RuntimeError(f"{name} exited with code {proc.returncode}:\n{logs[name].read_text()}")
         before = {name: cpu_seconds(p.pid) for name, p in procs.items()}
         start = time.monotonic()
         time.sleep(seconds)
         wall = time.monotonic() - start
+        if any(proc.poll() is not None for proc in procs.values()):
+            raise RuntimeError("a node exited while its idle CPU was measured: " + ", ".join(
+                f"{name} (code {proc.returncode})" for name, proc in procs.items() if proc.poll() is not None))
         return {name: 100.0 * (cpu_seconds(p.pid) - before[name]) / wall for name, p in procs.items()}
     finally:
         for proc in procs.values():

@@ -1,10 +1,10 @@
 """Benchmark of realtime mode: the tick period of the whole graph, as a subscriber receives it.
 
     tools/wsrun .venv/bin/python tools/bench_realtime.py [--rates 20,200] [--seconds 60]
-        [--executor single] [--algorithm cbhaql]
+        [--executor single] [--compose] [--algorithm cbhaql]
 
 For each rate, the launcher starts the whole graph in realtime mode (simulator,
-retrieval service, two learners), and this process records the arrival time of
+retrieval service, two learners; with ``--compose`` all in one process), and this process records the arrival time of
 every ``/field_state`` (one per tick in realtime) for ``--seconds``, after a
 3 s settling time. Printed per rate: the interval between states, p50 / p99 /
 max, its jitter (|interval - period|) p50 / p99 / max, and the simulator's own
@@ -96,6 +96,7 @@ def main() -> int:
     parser.add_argument("--rates", default="20,200", help="tick rates [Hz], comma-separated")
     parser.add_argument("--seconds", type=float, default=60.0, help="time each rate for this long [s]")
     parser.add_argument("--executor", choices=("single", "events"), default="single", help="the nodes' executor")
+    parser.add_argument("--compose", action="store_true", help="every node in one process (the launcher's --compose)")
     parser.add_argument("--algorithm", default="cbhaql", help="the learners' algorithm")
     args = parser.parse_args()
     import rclpy
@@ -107,10 +108,11 @@ def main() -> int:
     rclpy.init()
     try:
         load = os.getloadavg()[0]
-        print(f"realtime graph ({args.algorithm}, executor {args.executor}), {args.seconds:g} s per rate, "
+        print(f"realtime graph ({args.algorithm}, executor {args.executor}{', every node in one process' if args.compose else ''}), "
+              f"{args.seconds:g} s per rate, "
               f"load average {load:.1f} at the start")  # fmt: skip
         for rate in (float(r) for r in args.rates.split(",")):
-            result = measure(rate, args.seconds, args.executor, args.algorithm)
+            result = measure(rate, args.seconds, args.executor, args.algorithm, ("--compose",) if args.compose else ())
             intervals, timing = result["intervals"], result["timing"]
             print(f"\n{rate:g} Hz (period {1e3 / rate:.2f} ms): {len(intervals) + 1} states received in {intervals.sum():.1f} s")
             print(f"  interval  {ms(intervals)}")
