@@ -106,3 +106,20 @@ def test_each_node_reads_its_own_ros_args_and_the_simulator_starts_paused(spawn,
         assert proc.poll() is None, "the container stopped"
     finally:
         probe.close()
+
+
+def test_every_node_has_its_last_word_even_if_one_fails():
+    # A learner whose final save fails exits (SystemExit 1); the next node's before_destroy must still run.
+    from cbharl_sim.ros.run import Component, before_destroy_all
+
+    ran = []
+
+    def fails(node):
+        ran.append(node)
+        raise SystemExit(1)
+
+    made = [(Component("learner", object, before_destroy=fails), "first"), (Component("simulator", object), "second"),
+            (Component("learner", object, before_destroy=ran.append), "third")]  # fmt: skip
+    with pytest.raises(SystemExit) as stop:
+        before_destroy_all(made)
+    assert stop.value.code == 1 and ran == ["first", "third"]

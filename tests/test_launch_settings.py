@@ -75,6 +75,8 @@ def test_unset_options_stand_for_the_node_defaults_or_the_documented_rule(tmp_pa
     # The launcher sets only what its options say: no simulator setting of its own (republish_period was one).
     params = launch.Launcher(lockstep).specs()[0].params
     assert set(params) == {"executor", "mode", "seed", "session", "max_trials", "rate_hz", "markers_hz"}
+    composed = launch.Launcher(launch.resolved(launch.parse_args(["--compose", "--out", str(tmp_path)]))).specs()[0].params
+    assert set(composed) - set(params) == {"start_paused"} and composed["start_paused"] is True
 
 
 @pytest.mark.parametrize(
@@ -85,6 +87,7 @@ def test_unset_options_stand_for_the_node_defaults_or_the_documented_rule(tmp_pa
         (["--rate-hz", "nan"], "argument --rate-hz: nan is not allowed: expected a number >= 0.1 and <= 1000"),
         (["--mode", "fast"], "argument --mode: fast is not allowed: expected one of 'realtime', 'lockstep'"),
         (["--checkpoint-every", "1.5"], "argument --checkpoint-every: 1.5 is not allowed: expected an integer >= 0"),
+        (["--compose", "--respawn"], "--compose runs every node in one process, so none can be respawned alone"),
     ],
 )
 def test_a_bad_value_stops_the_launcher_with_one_line(capsys, args, expected):

@@ -1,7 +1,7 @@
-"""cbharl-launch: the whole graph (simulator, retrieval service, two learners) as separate processes.
+"""cbharl-launch: the whole graph (simulator, retrieval service, two learners) as separate processes, or in one.
 
     cbharl-launch --algorithm cbhaql --trials 300 [--mode lockstep|realtime] [--seed 0] [--out DIR]
-                  [--namespace NS] [--respawn] [--checkpoint-every K] [--sim-params FILE] [--no-progress]
+                  [--namespace NS] [--respawn | --compose] [--checkpoint-every K] [--sim-params FILE] [--no-progress]
     python -m cbharl_agents.ros.launch ...
 
 Every option is a field of :class:`LaunchSettings` (``--help`` lists them with their
@@ -32,6 +32,11 @@ A plain Python launcher (``ros2 launch`` is not installable from PyPI). It
    table (first and last 100 trials). The configs are what each node said, before the
    first trial, its parameters are (``~/get_parameters``): the launcher's values and
    those of the extra params files (``--sim-params`` ...) as the node merged them.
+
+``--compose`` starts every node in one process instead (``cbharl_sim.ros.container``, each
+node with its own ``--ros-args``): the same nodes, topics, services and trials; the simulator
+starts paused (``start_paused``) and is resumed once every node is seen. A node then cannot be
+respawned alone, so ``--respawn`` is refused with it.
 
 ``--namespace NS`` runs the whole graph under ``/NS``: every node's namespace is
 prefixed, and the graph's absolute names (``/field_state``, ``/trial_result``,
@@ -938,11 +943,6 @@ class Launcher:
                 return 1
             if not self.wait_until(learners_up, "the learners", START_TIMEOUT, learners):
                 return 1
-            self.spin_for(DISCOVERY_SETTLE)
-            self.ask_parameters(list(specs.values()))
-            self.resumed = True
-            if not self.call(self.resume):
-                return 1
         elif a.mode == "lockstep":
             # Nothing moves before the attackers answer: the simulator (and the service) first, then the learners.
             for name in ["simulator", *service]:
@@ -961,11 +961,6 @@ class Launcher:
                 self.start(specs[name])
             if not self.wait_until(learners_up, "the learners", START_TIMEOUT, [*service, *learners]):
                 return 1
-            self.spin_for(DISCOVERY_SETTLE)
-            self.ask_parameters(list(specs.values()))
-            self.resumed = True
-            if not self.call(self.resume):
-                return 1
         else:
             # Realtime ticks from the start: the learners (and the service) first, then the simulator.
             for name in [*service, *learners]:
@@ -983,11 +978,12 @@ class Launcher:
                 return 1
             if not self.wait_until(simulator_up, "the simulator", START_TIMEOUT, ["simulator"]):
                 return 1
-            self.spin_for(DISCOVERY_SETTLE)
-            self.ask_parameters(list(specs.values()))
-            self.resumed = True
-            if not self.call(self.resume):
-                return 1
+        # Every node is seen (the simulator paused): its parameters for run.json, then play.
+        self.spin_for(DISCOVERY_SETTLE)
+        self.ask_parameters(list(specs.values()))
+        self.resumed = True
+        if not self.call(self.resume):
+            return 1
         # Done with waiting for the service: a client left here would get a copy of every answer.
         self.node.destroy_client(self.service)
         self.started = time.monotonic()

@@ -254,7 +254,7 @@ def run_nodes(program: str, components: list[Component], args: list[str] | None 
     finally:
         ignore_further_ctrl_c()
         try:
-            _before_destroy(made)
+            before_destroy_all(made)
         finally:
             executor.shutdown()
             for node in nodes:
@@ -262,14 +262,15 @@ def run_nodes(program: str, components: list[Component], args: list[str] | None 
             rclpy.try_shutdown()
 
 
-def _before_destroy(made: list[tuple[Component, Node]]) -> None:
-    """Each component's ``before_destroy``, all of them even if one raises (the first error is raised after)."""
-    error = None
+def before_destroy_all(made: list[tuple[Component, Node]]) -> None:
+    """Each component's ``before_destroy``, all of them even if one raises or exits (the first is raised after):
+    a learner whose final save failed exits with ``SystemExit(1)``, and the other learner must still save."""
+    first: BaseException | None = None
     for component, node in made:
         if component.before_destroy is not None:
             try:
                 component.before_destroy(node)
-            except Exception as err:  # noqa: BLE001 - the others must still save their state
-                error = error or err
-    if error is not None:
-        raise error
+            except BaseException as err:  # noqa: BLE001 - raised again below, once every node had its turn
+                first = first or err
+    if first is not None:
+        raise first
