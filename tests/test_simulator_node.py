@@ -143,6 +143,26 @@ def test_reset_pause_resume_and_parameters(spawn, probe):
     assert sim.poll() is None
 
 
+def test_in_realtime_a_command_refused_as_unavailable_makes_the_robot_decide_again(spawn, probe):
+    # A learner decides on a state the realtime game has left by the time its command lands; refused, the robot
+    # must ask for a new decision, or its learner (which answered that decision) would leave it standing.
+    spawn(*simulator_argv("mode:=realtime", "rate_hz:=20.0", "markers_hz:=0.0"))
+    states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
+    diagnostics = probe.record(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
+    pub = probe.node.create_publisher(RobotCommand, f"/{ROBOT_NAMES[0]}/{graph.COMMAND}", graph.COMMAND_QOS)
+    probe.spin_until(lambda: states and states[-1][1].step >= 5 and pub.get_subscription_count(), 60, "ticks past step 0")
+    seen = states[-1][1]
+    assert seen.robots[0].must_decide and seen.robots[0].decision_step == 0  # nobody commanded it since the start
+    # Nobody holds the ball: a kick is not available to attacker1.
+    pub.publish(RobotCommand(robot_id=0, action=int(Action.KICK_TO_GOAL), trial=seen.trial, step=seen.step))
+    probe.spin_until(lambda: any(m.robots[0].decision_step > 0 for _, m in states), 60, "attacker1's new decision")
+    again = next(m for _, m in states if m.robots[0].decision_step > 0)
+    assert again.trial == seen.trial and again.robots[0].must_decide and again.robots[0].decision_step >= seen.step
+    probe.spin_until(lambda: diagnostics and diagnostic_values(diagnostics[-1][1], "commands")["commands_received"] == "1", 60,
+                     "the command on /diagnostics")  # fmt: skip
+    assert diagnostic_values(diagnostics[-1][1], "commands")["rejected_unavailable"] == "1"
+
+
 def test_lockstep_ignores_a_repeated_command_and_rejects_a_different_second_one(spawn, probe):
     spawn(*simulator_argv("mode:=lockstep", "republish_period:=0.2"))
     states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)

@@ -329,3 +329,16 @@ def test_the_run_between_decisions_is_the_same_ticks_in_one_call(max_ticks):
     assert ticks.max() <= max_ticks and (max_ticks == 1 or ticks.max() > 1)
     with pytest.raises(ValueError, match="max_ticks must be at least 1, got 0"):
         SoccerBatch(SimConfig(), 3, [0]).step_until_decision(max_ticks=0)
+
+
+def test_a_deciding_robot_can_be_made_to_decide_again_from_this_step():
+    batch = SoccerBatch(SimConfig(), 3, [0])
+    batch.reset()
+    for _ in range(4):
+        batch.step()  # nobody commands: both stand, deciding since step 0
+    assert batch.s.decision_step[0].tolist() == [0, 0] and batch.s.step[0] == 4
+    batch.decide_again(0, 1)
+    assert batch.s.decision_step[0].tolist() == [0, 4] and batch.s.must_decide[0].all()
+    batch.step(np.array([[int(Action.GET_BALL), -1]]))
+    with pytest.raises(ValueError, match="field 0, attacker 0 is not deciding: it cannot decide again"):
+        batch.decide_again(0, 0)

@@ -40,8 +40,9 @@ Action space
     attackers idle while the ball lies still, and no trial stalls for lack of
     play. Learners choose only among these (random, greedy, heuristic, the max
     of the update); the simulator node refuses a command outside them, with its
-    reason. The kernel below still makes an action whose precondition lapses
-    mid-action (say the teammate traps the ball during a GET_BALL) fail after
+    reason, and has the robot decide again (:meth:`SoccerBatch.decide_again`).
+    The kernel below still makes an action whose precondition lapses mid-action
+    (say the teammate traps the ball during a GET_BALL) fail after
     ``fail_duration``.
 
     ============== ======================================================================
@@ -505,6 +506,14 @@ class SoccerBatch:
             self.refill_used_up()
             if ticks >= max_ticks or (s.done & ~was_done).any() or (s.must_decide & ~s.done[:, None]).any():
                 return ticks
+
+    def decide_again(self, field: int, robot: int) -> None:
+        """Attacker ``robot`` of field ``field``, deciding, decides anew from this step (its ``decision_step``
+        becomes ``step``): its command was refused, and whoever decides for it must see a new decision."""
+        s = self.s
+        if s.done[field] or not s.must_decide[field, robot]:
+            raise ValueError(f"field {field}, attacker {robot} is not deciding: it cannot decide again")
+        s.decision_step[field, robot] = s.step[field]
 
     def command(self, actions: np.ndarray) -> None:
         """Apply commands without ticking: ``actions`` as in :meth:`step` (checked the same way)."""

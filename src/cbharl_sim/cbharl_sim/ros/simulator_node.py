@@ -213,7 +213,13 @@ class SimulatorNode(Node):
             return self._reject("duplicate", f"{name}: another command for this decision was already accepted")
         held = availability.possession(s.ball, s.ball_vel, s.pos, s.holder, 0, robot)
         if not availability.is_available(availability.mask_of(held), msg.action):
-            return self._reject("unavailable", f"{name}: {availability.why_unavailable(msg.action, held)}")
+            # Chosen on a state the game has left (realtime: the ball moved on while the command travelled), or
+            # plain wrong: the robot decides anew from this step, so that its commander sees a new decision
+            # instead of waiting on one it thinks answered (in lockstep nothing ticked: the same step).
+            self._batch.decide_again(0, robot)
+            self._waiting_since[robot] = time.monotonic()
+            return self._reject("unavailable", f"{name}: {availability.why_unavailable(msg.action, held)}; "
+                                               f"{name} decides again from step {s.step[0]}")  # fmt: skip
         self._pending[robot] = int(msg.action)
         self._commands["accepted"] += 1
         self._waiting_since[robot] = None
