@@ -73,8 +73,7 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{PROGRAM}: {err}", file=sys.stderr)
         raise SystemExit(2) from None
     # The process's own ROS arguments are none: each node reads its own (rclpy would read sys.argv for all).
-    run_nodes(PROGRAM, components, args=[PROGRAM], node_args=[["--ros-args", *node_args[1:]] if node_args else []
-                                                             for _, node_args in groups])  # fmt: skip
+    run_nodes(PROGRAM, components, args=[PROGRAM], node_args=[node_args for _, node_args in groups])
 
 
 if __name__ == "__main__":

@@ -15,6 +15,12 @@ explicitly, as rclpy's would be, for a process that inherited SIGINT ignored, e.
 start-up (``-p`` or a params file) that the node does not declare is a bad start-up
 parameter: it would otherwise be ignored without a word.
 
+:func:`run_nodes` does the same for several nodes in one process, on one executor
+(:mod:`cbharl_sim.ros.container`): each node is built with its own ``--ros-args``
+(rclpy's ``cli_args``), a refusal names that node's program, every node's
+``before_destroy`` runs even if another's fails, and the nodes must share one
+executor. Each node module declares its :class:`Component` for it.
+
 The executor is a setting of every node (:class:`cbharl_sim.config.NodeSettings`,
 parameter ``executor``, read-only), declared here once the node is made: ``single``
 spins rclpy's SingleThreadedExecutor; ``events`` rclpy's experimental C++
@@ -206,13 +212,14 @@ def run_nodes(program: str, components: list[Component], args: list[str] | None 
     """
     ros_env.apply_defaults(os.environ)
     made: list[tuple[Component, Node]] = []
+    process = Component(program, Node)  # what a refusal of the process itself (not of one node) names
     current = components[0]
     try:
         own_args = node_args if node_args is not None else [sys.argv if args is None else args] * len(components)
         sections = []
         for current, argv in zip(components, own_args):
             sections.append(check_params_files(argv))
-        current = Component(program, Node)
+        current = process
         signal.signal(signal.SIGINT, interrupt_once)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         kinds = []
@@ -222,7 +229,7 @@ def run_nodes(program: str, components: list[Component], args: list[str] | None 
             kinds.append(ParameterBinding(node, NodeSettings).value.executor)
             warn_unused_sections(node_sections, node)
             check_overrides(node)
-        current = Component(program, Node)
+        current = process
         if len(set(kinds)) > 1:
             raise SettingError("the nodes of one process share one executor; given " + ", ".join(
                 f"{node.get_fully_qualified_name()} executor={kind}" for (_, node), kind in zip(made, kinds)))
