@@ -1,7 +1,7 @@
 """Benchmark of realtime mode: the tick period of the whole graph, as a subscriber receives it.
 
     tools/wsrun .venv/bin/python tools/bench_realtime.py [--rates 20,200] [--seconds 60]
-        [--executor single] [--compose] [--algorithm cbhaql]
+        [--executor single] [--compose] [--receiver single|events] [--algorithm cbhaql]
 
 For each rate, the launcher starts the whole graph in realtime mode (simulator,
 retrieval service, two learners; with ``--compose`` all in one process), and this process records the arrival time of
@@ -11,7 +11,7 @@ max, its jitter (|interval - period|) p50 / p99 / max, and the simulator's own
 own timing from ``/diagnostics``: its tick timer's interval p50 / p99 / max
 and jitter p99 over its last ``TIMING_WINDOW`` seconds, and its late ticks since
 it started. The arrival times add the transport and this process's executor to
-the simulator's own timing.
+the simulator's own timing; ``--receiver`` picks this process's executor.
 
 Target (issue 14): p99 jitter <= 2 ms at 20 Hz.
 """
@@ -32,8 +32,11 @@ TARGET_JITTER_P99 = 0.002  # [s] at 20 Hz
 SETTLE = 3.0  # [s] after the first state: start-up and the first trial's reset are not timed
 
 
-def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: tuple[str, ...] = ()) -> dict:
+def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: tuple[str, ...] = (),
+            receiver: str = "single") -> dict:  # fmt: skip
     import rclpy
+
+    from cbharl_sim.ros.run import make_executor
     from diagnostic_msgs.msg import DiagnosticArray
 
     from cbharl_msgs.msg import FieldState
@@ -57,6 +60,8 @@ def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: t
         launcher = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                     start_new_session=True)  # fmt: skip
         node = rclpy.create_node("bench_realtime")
+        spinner = make_executor(receiver)  # this process's executor: part of what the arrival times measure
+        spinner.add_node(node)
         try:
             node.create_subscription(FieldState, graph.FIELD_STATE, on_state, graph.FIELD_STATE_QOS)
             node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, on_diagnostics, graph.DIAGNOSTICS_QOS)
@@ -64,17 +69,18 @@ def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: t
             while not arrivals:
                 if time.monotonic() > deadline or launcher.poll() is not None:
                     raise SystemExit(f"bench_realtime: no /field_state within 120 s at {rate:g} Hz (launcher: {launcher.poll()})")
-                rclpy.spin_once(node, timeout_sec=0.1)
+                spinner.spin_once(timeout_sec=0.1)
             settle_end = time.monotonic() + SETTLE
             while time.monotonic() < settle_end:
-                rclpy.spin_once(node, timeout_sec=0.1)
+                spinner.spin_once(timeout_sec=0.1)
             first = len(arrivals)
             end = time.monotonic() + seconds
             while time.monotonic() < end:
-                rclpy.spin_once(node, timeout_sec=0.1)
+                spinner.spin_once(timeout_sec=0.1)
             timed = np.asarray(arrivals[first:])
             timing_at_end = dict(timing)
         finally:
+            spinner.shutdown()
             node.destroy_node()
             os.killpg(launcher.pid, signal.SIGINT)
             try:
@@ -97,6 +103,8 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=60.0, help="time each rate for this long [s]")
     parser.add_argument("--executor", choices=("single", "events"), default="single", help="the nodes' executor")
     parser.add_argument("--compose", action="store_true", help="every node in one process (the launcher's --compose)")
+    parser.add_argument("--receiver", choices=("single", "events"), default="single",
+                        help="the executor of this process, the subscriber whose arrival times are measured")  # fmt: skip
     parser.add_argument("--algorithm", default="cbhaql", help="the learners' algorithm")
     args = parser.parse_args()
     import rclpy
@@ -109,10 +117,11 @@ def main() -> int:
     try:
         load = os.getloadavg()[0]
         print(f"realtime graph ({args.algorithm}, executor {args.executor}{', every node in one process' if args.compose else ''}), "
-              f"{args.seconds:g} s per rate, "
+              f"received on the {args.receiver} executor, {args.seconds:g} s per rate, "
               f"load average {load:.1f} at the start")  # fmt: skip
         for rate in (float(r) for r in args.rates.split(",")):
-            result = measure(rate, args.seconds, args.executor, args.algorithm, ("--compose",) if args.compose else ())
+            result = measure(rate, args.seconds, args.executor, args.algorithm, ("--compose",) if args.compose else (),
+                             args.receiver)  # fmt: skip
             intervals, timing = result["intervals"], result["timing"]
             print(f"\n{rate:g} Hz (period {1e3 / rate:.2f} ms): {len(intervals) + 1} states received in {intervals.sum():.1f} s")
             print(f"  interval  {ms(intervals)}")
