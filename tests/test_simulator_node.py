@@ -232,6 +232,11 @@ def test_lockstep_equals_the_core_and_late_joiners_get_the_pending_state(spawn, 
     probe.spin_until(lambda: markers, 60, "the field markers")
     assert seen == play_in_process(3, 3)
     assert [m.trial for _, m in results] == [0, 1, 2]
+    # A subscription that matches after the trials were played (the launcher's, after a simulator's respawn that
+    # played on at once) still gets their results.
+    late = probe.record(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
+    probe.spin_until(lambda: len(late) >= 3, 60, "the results, for a subscription made after them")
+    assert [m.trial for _, m in late] == [0, 1, 2]
     namespaces = {m.ns for m in markers[-1][1].markers}
     assert namespaces == {"field_lines", "goals", "home_regions", "robots", "labels", "ball"}
     assert all(m.header.frame_id == "field" for m in markers[-1][1].markers)

@@ -71,10 +71,11 @@ COMMAND_QUEUE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_ALL,
 )
 
-#: Every trial counts in the learning curves; trials can end in fast bursts.
+#: Every trial counts in the learning curves; trials can end in fast bursts. Transient local: a
+#: subscription that matches a (respawned) simulator after its first trials still gets them.
 TRIAL_RESULT_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
     history=HistoryPolicy.KEEP_LAST,
     depth=100,
 )
