@@ -329,6 +329,8 @@ def test_the_run_between_decisions_is_the_same_ticks_in_one_call(max_ticks):
     assert ticks.max() <= max_ticks and (max_ticks == 1 or ticks.max() > 1)
     with pytest.raises(ValueError, match="max_ticks must be at least 1, got 0"):
         SoccerBatch(SimConfig(), 3, [0]).step_until_decision(max_ticks=0)
+    finished = SoccerBatch(SimConfig(), 3, [0])  # a batch whose every field is done stops at once, whatever the limit
+    assert finished.s.done.all() and finished.step_until_decision(max_ticks=10**9) == 1
 
 
 def test_a_deciding_robot_can_be_made_to_decide_again_from_this_step():

@@ -209,10 +209,17 @@ class TeamCaseTracker:
         self._cursor[rows] = 0
 
     def _drop(self, rows: np.ndarray) -> None:
-        self._active[rows] = False
-        self._answered[rows] = False
-        self._case[rows] = -1
-        self._reason[rows] = _TRIAL_ENDED
+        for field in rows.tolist():
+            _drop_case(self._active, self._answered, self._case, self._reason, field)
+
+
+@njit
+def _drop_case(active, answered, case, reason, f):
+    """Field ``f`` has no case any more: its trial ended."""
+    active[f] = False
+    answered[f] = False
+    case[f] = -1
+    reason[f] = _TRIAL_ENDED
 
 
 @njit
@@ -226,11 +233,8 @@ def _before_retrieval(active, case_trial, answered, case, ended_trial, ended_ste
     """
     n_retrieve = 0
     for f in range(len(active)):
-        if active[f] and (trial[f] != case_trial[f] or done[f]):  # as TeamCaseTracker._drop
-            active[f] = False
-            answered[f] = False
-            case[f] = -1
-            reason[f] = _TRIAL_ENDED
+        if active[f] and (trial[f] != case_trial[f] or done[f]):
+            _drop_case(active, answered, case, reason, f)
         if done[f]:
             asking[f, 0] = asking[f, 1] = False
         if (asking[f, 0] or asking[f, 1]) and not active[f]:

@@ -504,7 +504,7 @@ class SoccerBatch:
         while True:  # the compiled loop stops for new draws too; those are drawn here, as step draws them
             ticks += kernel.advance_until_decision(self.params, self.arrays, reward, max_ticks - ticks)
             self.refill_used_up()
-            if ticks >= max_ticks or (s.done & ~was_done).any() or (s.must_decide & ~s.done[:, None]).any():
+            if ticks >= max_ticks or kernel.decided_or_ended(self.arrays, was_done):
                 return ticks
 
     def decide_again(self, field: int, robot: int) -> None:

@@ -447,27 +447,36 @@ def advance(p, b, reward):
 
 
 @njit
+def decided_or_ended(b, was_done):
+    """A robot of a running field of ``b`` must decide, a field's trial ended since ``was_done``, or no field runs:
+    where a run between two decisions stops (:func:`advance_until_decision`, ``SoccerBatch.step_until_decision``)."""
+    running = False
+    for i in range(b.done.shape[0]):
+        if b.done[i]:
+            if not was_done[i]:
+                return True
+        else:
+            running = True
+            if b.must_decide[i, 0] or b.must_decide[i, 1]:
+                return True
+    return not running
+
+
+@njit
 def advance_until_decision(p, b, reward, max_ticks):
-    """:func:`advance`, tick after tick (at least one), until a robot of a running field must decide, a
-    field's trial ends, a field's block of draws is used up (new draws are Python's), or ``max_ticks``;
-    the number of ticks. ``reward`` is the last tick's."""
-    n = b.done.shape[0]
+    """:func:`advance`, tick after tick (at least one), until :func:`decided_or_ended`, a field's block of draws
+    is used up (new draws are Python's), or ``max_ticks``; the number of ticks. ``reward`` is the last tick's."""
     block = b.uniform.shape[1]
     was_done = b.done.copy()
     ticks = 0
     while ticks < max_ticks or ticks == 0:
         advance(p, b, reward)
         ticks += 1
-        running = 0
-        for i in range(n):
-            if b.cursor[i] == block or (b.done[i] and not was_done[i]):
-                return ticks
-            if not b.done[i]:
-                running += 1
-                if b.must_decide[i, 0] or b.must_decide[i, 1]:
-                    return ticks
-        if running == 0:
+        if decided_or_ended(b, was_done):
             return ticks
+        for i in range(b.done.shape[0]):
+            if b.cursor[i] == block:
+                return ticks
     return ticks
 
 
