@@ -69,3 +69,29 @@ def test_the_goalie_reacts_to_the_ball_as_it_was_reaction_time_ago(reaction_time
     towards = (seen - before) / np.linalg.norm(seen - before)
     assert np.linalg.norm(step) == pytest.approx(config.goalie_speed * config.dt)
     assert step @ towards == pytest.approx(np.linalg.norm(step))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_robbed_attacker_does_not_win_the_clearance_back_at_its_feet(seed):
+    """The defender takes the ball from a dribbler and clears it: the ball gets away before anyone holds it again.
+
+    (It used to pass through the robbed attacker, which grabbed it on its next tick: a scrum to the time limit.)
+    """
+    config = dataclasses.replace(SimConfig(), steal_rate=50.0, grab_success=1.0, receive_probability=1.0)
+    batch = SoccerBatch(config, seed, [0])
+    batch.reset()
+    s = batch.s
+    s.pos[0, :2] = [[1.0, 0.0], [-2.5, 1.5]]
+    s.heading[0, 0] = 0.0
+    s.holder[0] = 0
+    s.ball[0] = [1.0 + kernel.CONTACT, 0.0]
+    s.pos[0, DEFENDER] = [1.0 + 2 * kernel.CONTACT + 0.01, 0.0]
+    commands = np.array([[int(Action.DRIBBLE_TO_GOAL), int(Action.WAIT)]])
+    farthest = 0.0
+    for _ in range(int(3.0 / config.dt)):
+        batch.step(commands)
+        commands = np.where(s.must_decide, [[int(Action.GET_BALL), int(Action.WAIT)]], -1)
+        if s.done[0] or s.holder[0] >= 0 and farthest > 0:
+            break
+        farthest = max(farthest, float(np.linalg.norm(s.ball[0] - s.pos[0, 0]) - kernel.CONTACT))
+    assert farthest > 0.5

@@ -344,3 +344,21 @@ def test_a_deciding_robot_can_be_made_to_decide_again_from_this_step():
     batch.step(np.array([[int(Action.GET_BALL), -1]]))
     with pytest.raises(ValueError, match="field 0, attacker 0 is not deciding: it cannot decide again"):
         batch.decide_again(0, 0)
+
+
+@pytest.mark.parametrize(
+    "away_speed, grabbed",
+    [(-1.0, True), (0.0, True), (0.9 * SimConfig().walk_speed, True), (1.1 * SimConfig().walk_speed, False), (1.2, False)],
+)
+def test_a_ball_running_away_faster_than_the_robot_walks_is_not_grabbed(away_speed, grabbed):
+    """GET_BALL grabs a ball in reach unless it runs away from the robot faster than the robot walks."""
+    config = dataclasses.replace(SimConfig(), grab_success=1.0)
+    batch = SoccerBatch(config, 0, [0])
+    batch.reset()
+    s = batch.s
+    s.pos[0, :2] = [[-1.0, 0.0], [-2.5, 1.5]]
+    s.heading[0, 0] = 0.0
+    s.ball[0] = [-1.0 + CONTACT + 0.5 * config.grab_reach, 0.0]
+    s.ball_vel[0] = [away_speed, 0.0]
+    batch.step(np.array([[int(Action.GET_BALL), int(Action.WAIT)]]))
+    assert (s.holder[0] == 0) == grabbed

@@ -299,8 +299,12 @@ def advance(p, b, reward):
         vx, vy = ball_vel[i, 0], ball_vel[i, 1]
         if h < 0 and math.hypot(vx, vy) <= p.receive_max_speed:
             for r in range(2):
-                gap = math.hypot(ball[i, 0] - pos[i, r, 0], ball[i, 1] - pos[i, r, 1]) - CONTACT
-                if running[r] and action[i, r] == GET_BALL and gap <= p.grab_reach:
+                ex, ey = ball[i, 0] - pos[i, r, 0], ball[i, 1] - pos[i, r, 1]
+                dist = max(math.hypot(ex, ey), 1e-12)
+                # A robot cannot grab a ball that is passing through it (it just left it) or running away
+                # from it faster than it walks: a robbed attacker does not win back the clearance at its feet.
+                escaping = r == ghost[i] or (vx * ex + vy * ey) / dist > p.walk_speed
+                if running[r] and action[i, r] == GET_BALL and dist - CONTACT <= p.grab_reach and not escaping:
                     end[r] = True
                     if u[U_GRAB + r] < p.grab_success:
                         h = r
