@@ -88,9 +88,9 @@ def cbr_row(config: SimConfig, seed: int, trials: int = TRIALS) -> dict[str, flo
     return {o.name.lower(): 100.0 * float((outcomes == o).mean()) for o in Outcome if o != Outcome.NONE}
 
 
-def distance(row: dict[str, float], max_timeout: float = MAX_TIMEOUT) -> float:
-    """Largest gap to the paper's row in points, plus timeouts above ``max_timeout``."""
-    return max(abs(row[k] - v) for k, v in PAPER_CBR.items()) + max(0.0, row["timeout"] - max_timeout)
+def distance(row: dict[str, float], max_timeout: float = MAX_TIMEOUT, timeout_weight: float = 1.0) -> float:
+    """Largest gap to the paper's row in points, plus ``timeout_weight`` times the timeouts above ``max_timeout``."""
+    return max(abs(row[k] - v) for k, v in PAPER_CBR.items()) + timeout_weight * max(0.0, row["timeout"] - max_timeout)
 
 
 def _row_of(args: tuple[np.ndarray, int]) -> dict[str, float]:
@@ -114,6 +114,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default=str(REPO / "results" / "calibration" / "calibration.json"))
     parser.add_argument("--number", type=int, default=2, help="which calibration of the project this is")
     parser.add_argument("--reason", default="", help="why the simulator is calibrated again (recorded)")
+    parser.add_argument("--timeout-weight", type=float, default=1.0,
+                        help="points of the search objective per point of tuning-seed timeouts above "
+                             f"{TUNE_MAX_TIMEOUT} %% (a large weight makes the limit nearly a constraint)")
     args = parser.parse_args(argv)
     lo = np.array([b[0] for b in TUNED.values()])
     hi = np.array([b[1] for b in TUNED.values()])
@@ -124,10 +127,12 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(args.workers) as pool:
 
         def objective(point: np.ndarray) -> float:
-            return distance(pooled(list(pool.map(_row_of, [(point, seed) for seed in seeds]))), TUNE_MAX_TIMEOUT)
+            return distance(pooled(list(pool.map(_row_of, [(point, seed) for seed in seeds]))), TUNE_MAX_TIMEOUT,
+                            args.timeout_weight)
 
         rows = list(pool.map(_row_of, [(p, seed) for p in points for seed in seeds]))
-        scores = [distance(pooled(rows[k * len(seeds) : (k + 1) * len(seeds)]), TUNE_MAX_TIMEOUT) for k in range(len(points))]
+        scores = [distance(pooled(rows[k * len(seeds) : (k + 1) * len(seeds)]), TUNE_MAX_TIMEOUT, args.timeout_weight)
+                  for k in range(len(points))]
         best = points[int(np.argmin(scores))]
         print(f"sample: best distance {min(scores):.1f} points after {len(points)} evaluations ({time.time() - start:.0f} s)", flush=True)
         result = minimize(
@@ -145,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
         "paper_cbr_row": PAPER_CBR,
         "tuned_parameters": {name: float(v) for name, v in zip(TUNED, tuned)},
         "tune_seed": seeds,
+        "timeout_weight": args.timeout_weight,
         "tune_row": tune_row,
         "check_seed": args.check_seed,
         "check_row": check_row,

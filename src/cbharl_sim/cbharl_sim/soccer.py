@@ -48,7 +48,9 @@ Action space
     ============== ======================================================================
     WAIT (0)       stand still for ``wait_duration`` (keeps the ball if holding it)
     GET_BALL (1)   walk to the ball; on reaching it one grab, which succeeds with
-                   ``grab_success`` (else the ball is nudged away and the action fails);
+                   ``grab_success`` (else the ball is nudged away and the action fails).
+                   A ball running away from the robot faster than it walks, or passing
+                   through it (it has just left it), is not reached: the robot follows it;
                    gives up after ``get_ball_timeout``; if the teammate or the robot
                    itself holds the ball, it does nothing and ends after
                    ``fail_duration``. A ball that gets away (failed grab, dribble
@@ -167,6 +169,10 @@ Version history
     v3 (round 2): available actions; KICK_TO_GOAL aims at the goal's centre with
         the ERS-7 power kick's figures; the defender can be taken off;
         calibration 2.
+    v4: GET_BALL does not reach a ball running away faster than the robot walks
+        or passing through it (a robbed attacker used to win the defender's
+        clearance back at its feet on its next tick: scrums to the time limit);
+        calibration 3.
 """
 
 from __future__ import annotations
