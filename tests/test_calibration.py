@@ -1,7 +1,7 @@
 """The simulator is frozen at its calibration (domain notes, "Reproduce what, exactly").
 
 ``docs/calibration.json`` records the last calibration on the paper's CBR row
-(``tools/calibrate.py``; calibration 2, round 2): the tuned parameters, the rows
+(``tools/calibrate.py``; calibration 3, rules v4): the tuned parameters, the rows
 it measured and the hash of the case file it ran with. A change of a calibrated
 default, of the rules or of the case base is a re-calibration, to be run and
 recorded, not an edit: the check row is measured again here and must come out
@@ -60,8 +60,8 @@ def test_the_check_row_measured_now_is_the_recorded_one_and_within_the_target(re
     assert record["paper_cbr_row"] == calibrate.PAPER_CBR
     gap = max(abs(row[k] - v) for k, v in calibrate.PAPER_CBR.items())
     assert gap <= calibrate.TOLERANCE
-    # What the record concludes follows from this row and today's limits (calibration 2 misses its timeout
-    # limit on the check seed, 2.6 % against 2 %: recorded, in docs/learners-and-experiment.md).
+    # What the record concludes follows from this row and today's limits (calibration 2 missed its timeout
+    # limit on the check seed, 2.6 % against 2 %; calibration 3 meets both: docs/learners-and-experiment.md).
     assert record["check_outcome_gap"] == pytest.approx(gap, abs=1e-9)
     assert record["check_distance"] == pytest.approx(calibrate.distance(row), abs=1e-9)
     assert record["outcomes_within_tolerance_on_check_seed"] == (gap <= calibrate.TOLERANCE)

@@ -68,8 +68,10 @@ def test_attacking_minus_x_is_the_half_turned_game():
     """Same seed, same commands: the half-turned trajectory, until a float knife-edge parts the two copies.
 
     The half-turn is exact in the rules but not in floating point (cos(h + pi) is not exactly -cos(h)),
-    so a threshold met to the last bit on one side can be missed on the other: a field whose robots'
-    decisions part is compared no further, and its state must still agree to 1e-6 when they do.
+    so a threshold met to the last bit on one side can be missed on the other: a decision taken on one
+    side only, or a step taken on one side only (a robot turned exactly across its path walks at
+    max(0, cos(err)) of its speed). A field whose decisions or state part is compared no further; a rule
+    that breaks the symmetry parts every field at once, so most trials must end as mirror images.
     """
     n = 12
     east = SoccerBatch(SimConfig(), 5, range(n), attack_direction=1)
@@ -83,9 +85,9 @@ def test_attacking_minus_x_is_the_half_turned_game():
         acts = np.where(east.s.must_decide, scripted_actions(east.s.ball, east.s.holder, east.s.attack_direction), -1)
         east.step(acts)
         west.step(np.where(west.s.must_decide & together[:, None], acts, -1))
-        np.testing.assert_allclose(west.s.pos[together], -east.s.pos[together], atol=1e-6)
-        np.testing.assert_allclose(west.s.ball[together], -east.s.ball[together], atol=1e-6)
-        assert np.array_equal(west.s.outcome[together], east.s.outcome[together])
+        together &= (np.abs(west.s.pos + east.s.pos) <= 1e-6).all(axis=(1, 2))
+        together &= (np.abs(west.s.ball + east.s.ball) <= 1e-6).all(axis=1)
+        together &= west.s.outcome == east.s.outcome
         finished_together |= together & east.s.done
         if east.s.done.all():
             break
@@ -362,3 +364,28 @@ def test_a_ball_running_away_faster_than_the_robot_walks_is_not_grabbed(away_spe
     s.ball_vel[0] = [away_speed, 0.0]
     batch.step(np.array([[int(Action.GET_BALL), int(Action.WAIT)]]))
     assert (s.holder[0] == 0) == grabbed
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_holder_standing_in_the_goal_mouth_kicks_at_once(seed):
+    """Within CONTACT of the goal's centre no heading puts the ball behind the aim point: the kick goes.
+
+    (The robot used to turn back and forth around the point, holding the ball, until the time limit.)
+    """
+    batch = SoccerBatch(SimConfig(), seed, [0])
+    batch.reset()
+    s = batch.s
+    robot = np.array([FIELD.half_length - 0.14, -0.078])
+    s.pos[0, :2] = [robot, [-2.5, 1.5]]
+    s.pos[0, 3] = [FIELD.half_length - 0.45, 0.3]  # the goalie clear of the robot
+    s.heading[0, 0] = 0.578
+    s.holder[0] = 0
+    s.ball[0] = robot + CONTACT * np.array([np.cos(0.578), np.sin(0.578)])
+    commands = np.array([[int(Action.KICK_TO_GOAL), int(Action.WAIT)]])
+    for _ in range(5):
+        batch.step(commands)
+        commands = np.where(s.must_decide, int(Action.WAIT), -1)
+        assert np.linalg.norm(s.pos[0, 0] - robot) < 1e-9  # nothing pushed the robot: it aims standing
+        if s.holder[0] < 0:
+            break
+    assert s.holder[0] < 0

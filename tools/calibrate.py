@@ -15,7 +15,8 @@ Search: a scrambled Sobol sample of the box, then Nelder-Mead from the best
 point; the objective is the largest distance in points to the paper's row (plus
 the timeouts above 2%), on fixed seeds, so it is deterministic.
 
-Usage: python tools/calibrate.py [--tune-seed 1] [--check-seed 2] [--samples 128] [--polish 200] [--out FILE]
+Usage: python tools/calibrate.py [--tune-seed 1 3] [--check-seed 2] [--samples 128] [--polish 200]
+       [--timeout-weight 1] [--number N --reason TEXT] [--out FILE]
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from cbharl_sim.soccer import SoccerBatch  # noqa: E402
 from cbharl_sim.vocabulary import Outcome  # noqa: E402
 
 PAPER_CBR = {"goal": 35.0, "close": 5.0, "block": 38.0, "out": 22.0}
-TOLERANCE = 3.0  # points, on the check seed (calibration 2; calibration 1 had 5)
+TOLERANCE = 3.0  # points, on the check seed (since calibration 2; calibration 1 had 5)
 MAX_TIMEOUT = 2.0  # %, on the check seed
 TUNE_MAX_TIMEOUT = 1.0  # %, on the tuning seed: a margin, so that another seed stays under MAX_TIMEOUT
 TRIALS = 500  # the paper's CBR row
@@ -56,7 +57,7 @@ FIELDS = 50
 #: The simulator parameters the calibration may move (noise and opponents only),
 #: with their search ranges; walking speeds stay AIBO-like (domain notes' floors).
 #: The kick's direction noise, speed and range come from public ERS-7 figures
-#: (``SimConfig.kick_*``) and are not tuned (calibration 2).
+#: (``SimConfig.kick_*``) and are not tuned (since calibration 2).
 TUNED = {
     "miskick_probability": (0.0, 0.2),
     "grab_success": (0.6, 1.0),

@@ -64,7 +64,9 @@ Action space
     DODGE_LEFT (3), DODGE_RIGHT (4)  needs the ball: dribble ``dodge_distance`` at
                    ``dodge_angle`` to the left/right of the line to the goal
     KICK_TO_GOAL (5)  needs the ball: turn with it to aim at the attacked goal's
-                   centre, then kick at ``kick_speed``; direction noise
+                   centre (a robot standing within reach of that point, in the goal
+                   mouth, has the ball at or past it and kicks along its heading),
+                   then kick at ``kick_speed``; direction noise
                    ``kick_angle_noise``, relative speed noise ``kick_speed_noise``
                    (an ERS-7 power kick: 2.15 m mean roll, about 10 degrees to the
                    side; Hausknecht 2009, see the settings), a miskick with
@@ -172,7 +174,9 @@ Version history
     v4: GET_BALL does not reach a ball running away faster than the robot walks
         or passing through it (a robbed attacker used to win the defender's
         clearance back at its feet on its next tick: scrums to the time limit);
-        calibration 3.
+        a holder within reach of its aim point (in the goal mouth) kicks along
+        its heading (it used to turn back and forth around the point until the
+        time limit); calibration 3.
 """
 
 from __future__ import annotations

@@ -166,6 +166,20 @@ def _aim(pos, i, holder, act, gx):
 
 
 @njit
+def _kick_direction(ball, pos, heading, i, holder, act, gx):
+    """The direction the holder turns the ball to and kicks it in: from the ball to its aim point.
+
+    A robot within CONTACT of the aim point (standing in the goal mouth) has the ball at or beyond
+    it: no heading puts the ball behind the point, so the aim counts as reached along the robot's
+    heading (else it turned back and forth around the point until the time limit).
+    """
+    ax, ay = _aim(pos, i, holder, act, gx)
+    if math.hypot(ax - pos[i, holder, 0], ay - pos[i, holder, 1]) <= CONTACT:
+        return heading[i, holder]
+    return math.atan2(ay - ball[i, 1], ax - ball[i, 0])
+
+
+@njit
 def advance(p, b, reward):
     """One tick of every running field of ``b`` (:data:`BatchArrays`); finished ones (``done``) are left as they are.
 
@@ -231,8 +245,7 @@ def advance(p, b, reward):
             elif a == DODGE_RIGHT:
                 desired = goal_angle - p.dodge_angle
             elif aiming:
-                ax, ay = _aim(pos, i, r, a, gx)
-                desired = math.atan2(ay - ball[i, 1], ax - ball[i, 0])
+                desired = _kick_direction(ball, pos, heading, i, r, a, gx)
             elif walking:
                 if a == SUPPORT:
                     side = 1.0 if my >= ball[i, 1] else -1.0
@@ -321,9 +334,8 @@ def advance(p, b, reward):
                 end[h] = True
                 release = True
             elif (a == KICK or a == PASS) and not kicked[i, h] and abs(aim_error[h]) < p.aim_tolerance:
-                ax, ay = _aim(pos, i, h, a, gx)
                 noise = p.pass_angle_noise if a == PASS else p.kick_angle_noise
-                direction = math.atan2(ay - ball[i, 1], ax - ball[i, 0]) + noise * z[N_KICK_ANGLE + h]
+                direction = _kick_direction(ball, pos, heading, i, h, a, gx) + noise * z[N_KICK_ANGLE + h]
                 speed = (p.pass_speed if a == PASS else p.kick_speed) * max(0.1, 1 + p.kick_speed_noise * z[N_KICK_SPEED + h])
                 if u[U_MISKICK + h] < p.miskick_probability:
                     direction = heading[i, h] + (u[U_SPIN + h] - 0.5) * math.pi
