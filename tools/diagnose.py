@@ -1,0 +1,143 @@
+"""Diagnostics behind README's explanations of two misses (in-process, seeded, nothing written).
+
+``kick-values``: why trained tables time out. Trains one algorithm's tables in-process
+(``teams.play``, seed 2009, the experiment's defaults), then plays them in reading B (as
+trained, table frozen) on other start positions, and over the holder's decisions reports
+how often KICK_TO_GOAL is the greedy action among the available ones and its mean Q
+against the best other available action (keeping the ball), in all trials and in those
+that time out.
+
+``rule-range``: whether any shooting distance lets the HAQL rule's play score 20 % with
+the defender off. The rule's play (DRIBBLE_TO_GOAL, then KICK_TO_GOAL within the given
+distance of the goal's centre; SUPPORT or GET_BALL without the ball) for each distance,
+500 trials each. ``cbharl_sim.scripted.holder_play`` itself shoots within
+``RULE_KICK_DISTANCE``; this probe changes no setting.
+
+Usage:
+  tools/wsrun .venv/bin/python tools/diagnose.py kick-values --algorithm q [--sessions 10] [--trials 1000]
+  tools/wsrun .venv/bin/python tools/diagnose.py rule-range [--distances 0.9 1.5 2.1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import math
+import pathlib
+import sys
+
+import numpy as np
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+    sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
+
+from cbharl_agents import encoder, teams  # noqa: E402
+from cbharl_agents.learner import POLICY_EQUATION_4  # noqa: E402
+from cbharl_cbr.casebase import load_case_base  # noqa: E402
+from cbharl_cbr.retrieval import Retriever  # noqa: E402
+from cbharl_sim import availability  # noqa: E402
+from cbharl_sim.config import FIELD, SimConfig  # noqa: E402
+from cbharl_sim.soccer import SoccerBatch  # noqa: E402
+from cbharl_sim.vocabulary import Action, Outcome  # noqa: E402
+
+KICK = int(Action.KICK_TO_GOAL)
+
+
+def outcome_shares(outcomes: np.ndarray) -> str:
+    counts = collections.Counter(Outcome(int(o)).name.lower() for o in outcomes.ravel())
+    return ", ".join(f"{name} {100 * n / outcomes.size:.1f}" for name, n in sorted(counts.items()))
+
+
+class HolderRecorder:
+    """Plays a learning team and records, at each holder's decision, its Q of the kick and of the best other action."""
+
+    def __init__(self, team: teams.LearningTeam) -> None:
+        self.team = team
+        self.rows: list[tuple[int, int, bool, float, float, bool]] = []  # field, trial, kick greedy, Q kick, Q other, kicked
+
+    def act(self, obs, deciding: np.ndarray) -> np.ndarray:
+        actions = self.team.act(obs, deciding)
+        for field, robot in np.argwhere(deciding):
+            if obs.holder[field] != robot:
+                continue
+            one = obs.field(field)
+            available = np.flatnonzero(availability.action_mask(one, robot)[0])
+            q = self.team.learners[robot].tables.q[field, int(encoder.encode(one, robot)[0])]
+            others = available[available != KICK]
+            greedy = int(available[np.argmax(q[available])])
+            self.rows.append((int(field), int(obs.trial[field]), greedy == KICK, float(q[KICK]),
+                              float(q[others].max()), int(actions[field, robot]) == KICK))  # fmt: skip
+        return actions
+
+    def end_trial(self, obs, fields: np.ndarray) -> None:
+        self.team.end_trial(obs, fields)
+
+
+def kick_values(args: argparse.Namespace) -> None:
+    sessions = list(range(args.sessions))
+    team = teams.make_team(args.algorithm, args.seed, sessions, retriever=Retriever(load_case_base()))
+    teams.play(SoccerBatch(SimConfig(), args.seed, sessions), team, args.trials)
+    team.learning, team.policy = False, POLICY_EQUATION_4
+    recorder = HolderRecorder(team)
+    outcomes = teams.play(SoccerBatch(SimConfig(), args.seed + 1, sessions), recorder, args.evaluation)
+    print(f"{args.algorithm}, {args.sessions} sessions x {args.trials} training trials, reading B over "
+          f"{outcomes.size} trials: {outcome_shares(outcomes)}")  # fmt: skip
+    rows = [r for r in recorder.rows if r[1] < args.evaluation]
+    timed_out = np.array([outcomes[f, t] == Outcome.TIMEOUT for f, t, *_ in rows])
+    values = np.array([r[2:] for r in rows], dtype=float)
+    for name, where in (("all holder decisions", np.ones(len(rows), bool)), ("in trials that time out", timed_out)):
+        v = values[where]
+        print(f"  {name}: {len(v)}; KICK_TO_GOAL greedy in {100 * v[:, 0].mean():.1f} %, chosen in "
+              f"{100 * v[:, 3].mean():.1f} %; mean Q: kick {v[:, 1].mean():+.1f}, best other {v[:, 2].mean():+.1f}")
+
+
+class ShootingDistanceRule:
+    """The HAQL rule's play shooting from within ``distance`` of the goal's centre."""
+
+    def __init__(self, distance: float) -> None:
+        self.distance = distance
+
+    def act(self, obs, deciding: np.ndarray) -> np.ndarray:
+        actions = np.full(deciding.shape, -1, dtype=np.int64)
+        for field, robot in np.argwhere(deciding):
+            holder = obs.holder[field]
+            if holder == robot:
+                to_goal = math.hypot(obs.ball[field, 0] - FIELD.half_length * obs.attack_direction[field], obs.ball[field, 1])
+                actions[field, robot] = KICK if to_goal <= self.distance else Action.DRIBBLE_TO_GOAL
+            else:
+                actions[field, robot] = Action.SUPPORT if holder == 1 - robot else Action.GET_BALL
+        return actions
+
+    def end_trial(self, obs, fields: np.ndarray) -> None:
+        pass
+
+
+def rule_range(args: argparse.Namespace) -> None:
+    config = dataclasses.replace(SimConfig(), defender_on_field=not args.defender_off)
+    for distance in args.distances:
+        outcomes = teams.play(SoccerBatch(config, args.seed, range(50)), ShootingDistanceRule(distance), 10)
+        print(f"shoot within {distance:.2f} m ({outcomes.size} trials, seed {args.seed}): {outcome_shares(outcomes)}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    kick = commands.add_parser("kick-values", help="the trained tables' values of shooting and of keeping the ball")
+    kick.add_argument("--algorithm", choices=teams.LEARNING_ALGORITHMS, default="q")
+    kick.add_argument("--sessions", type=int, default=10)
+    kick.add_argument("--trials", type=int, default=1000)
+    kick.add_argument("--evaluation", type=int, default=100)
+    kick.add_argument("--seed", type=int, default=2009)
+    rule = commands.add_parser("rule-range", help="the rule's play with other shooting distances")
+    rule.add_argument("--distances", type=float, nargs="+", default=[0.9, 1.2, 1.5, 1.8, 2.1, 2.4, 2.7])
+    rule.add_argument("--seed", type=int, default=7)
+    rule.add_argument("--defender-on", dest="defender_off", action="store_false", help="keep the defender on the field")
+    args = parser.parse_args(argv)
+    {"kick-values": kick_values, "rule-range": rule_range}[args.command](args)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
