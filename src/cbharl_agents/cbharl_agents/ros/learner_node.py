@@ -52,7 +52,7 @@ from cbharl_agents.learner_protocol import WARNING_THROTTLE, LearnerProtocol
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
 from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import Component, run_nodes
+from cbharl_sim.ros.run import Component, interrupts_deferred, run_nodes
 from cbharl_sim.ros.scripted_attacker_node import robot_index
 from cbharl_sim.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
@@ -65,7 +65,7 @@ class LearnerNode(Node):
     def __init__(self, **options) -> None:
         super().__init__(graph.LEARNER_NODE, **options)  # options: rclpy's, e.g. cli_args in a container
         self._settings = ParameterBinding(self, LearnerNodeSettings)
-        self._config = ParameterBinding(self, LearnerConfig, self._on_config)
+        self._config = ParameterBinding(self, LearnerConfig, interrupts_deferred(self._on_config))
         st = self._settings.value
         self._robot = robot_index(self.get_namespace())
         self._name = ROBOT_NAMES[self._robot]
@@ -90,16 +90,17 @@ class LearnerNode(Node):
         self._stats_pub = self.create_publisher(LearningStats, graph.LEARNING_STATS, graph.LEARNING_STATS_QOS)
         # Two graphs in one domain: the states of two simulators, or another learner of this robot.
         self._states_seen, self._own_stats_seen = WriterWatch(), WriterWatch()
-        self.create_subscription(FieldState, graph.FIELD_STATE, self._on_state, graph.FIELD_STATE_QOS)
+        # The callbacks that change what the checkpoint saves run whole, even if Ctrl-C lands in them.
+        self.create_subscription(FieldState, graph.FIELD_STATE, interrupts_deferred(self._on_state), graph.FIELD_STATE_QOS)
         self.create_subscription(LearningStats, graph.LEARNING_STATS, self._on_own_stats, graph.LEARNING_STATS_QOS)
         self._client = self._suggestions = None
         if self._agent.needs_cases:
             self._suggestions = self.create_subscription(
-                CaseSuggestion, graph.CASE_SUGGESTION, self._protocol.on_suggestion, graph.CASE_SUGGESTION_QOS
+                CaseSuggestion, graph.CASE_SUGGESTION, interrupts_deferred(self._protocol.on_suggestion), graph.CASE_SUGGESTION_QOS
             )
             self._client = self.create_client(RetrieveCase, graph.RETRIEVE_CASE)
             if self._protocol.lockstep:
-                self.create_timer(WATCHDOG_PERIOD, self._protocol.on_timer)
+                self.create_timer(WATCHDOG_PERIOD, interrupts_deferred(self._protocol.on_timer))
         # The simulator of this graph: <graph namespace>/simulator, to check its mode.
         parent = self.get_namespace().rstrip("/").rsplit("/", 1)[0]
         self._sim_params = self.create_client(GetParameters, f"{parent}/simulator/get_parameters")
@@ -254,7 +255,7 @@ class LearnerNode(Node):
         if self._client is None or not self._client.service_is_ready():
             return None
         future = self._client.call_async(RetrieveCase.Request(state=msg, robot_id=self._robot))
-        future.add_done_callback(self._on_answer)
+        future.add_done_callback(interrupts_deferred(self._on_answer))
         return future
 
     def _on_answer(self, future) -> None:
@@ -267,7 +268,7 @@ class LearnerNode(Node):
 
     def arm_timer(self, delay: float) -> None:
         self.disarm_timer()
-        self._timer = self.create_timer(delay, self._on_timer)
+        self._timer = self.create_timer(delay, interrupts_deferred(self._on_timer))
 
     def disarm_timer(self) -> None:
         if self._timer is not None:

@@ -168,11 +168,48 @@ def ignore_further_ctrl_c() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _InterruptGate:
+    """Whether a KeyboardInterrupt must wait (callbacks under :func:`interrupts_deferred`), and whether one waits."""
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending = False
+
+
+_GATE = _InterruptGate()
+
+
 def interrupt_once(_signum, _frame) -> None:
     """SIGINT: KeyboardInterrupt the first time (rclpy's handler, once installed, chains to this one), and
-    from then on nothing: a second one, even a microsecond later, would land in the handling of the first."""
+    from then on nothing: a second one, even a microsecond later, would land in the handling of the first.
+    Inside :func:`interrupts_deferred` the KeyboardInterrupt waits until the callback has finished."""
     ignore_further_ctrl_c()
+    if _GATE.depth:
+        _GATE.pending = True
+        return
     raise KeyboardInterrupt
+
+
+def interrupts_deferred(callback: Callable) -> Callable:
+    """``callback``, run whole: a Ctrl-C that lands in it raises its KeyboardInterrupt when it returns.
+
+    For the callbacks that change what a node saves: a learner's decision (update, choice and
+    bookkeeping) interrupted half-way was saved half-made by the final checkpoint, and the resumed
+    learner made it again (a second update, another random draw).
+    """
+
+    @functools.wraps(callback)
+    def whole(*args, **kwargs):
+        _GATE.depth += 1
+        try:
+            return callback(*args, **kwargs)
+        finally:
+            _GATE.depth -= 1
+            if not _GATE.depth and _GATE.pending:
+                _GATE.pending = False
+                raise KeyboardInterrupt
+
+    return whole
 
 
 @dataclasses.dataclass(frozen=True)
