@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import collections
 import dataclasses
-import math
 import pathlib
 import sys
 
@@ -37,8 +36,8 @@ from cbharl_agents import encoder, teams  # noqa: E402
 from cbharl_agents.learner import POLICY_EQUATION_4  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
-from cbharl_sim import availability  # noqa: E402
-from cbharl_sim.config import FIELD, SimConfig  # noqa: E402
+from cbharl_sim import availability, scripted  # noqa: E402
+from cbharl_sim.config import SimConfig  # noqa: E402
 from cbharl_sim.soccer import SoccerBatch  # noqa: E402
 from cbharl_sim.vocabulary import Action, Outcome  # noqa: E402
 
@@ -94,21 +93,14 @@ def kick_values(args: argparse.Namespace) -> None:
 
 
 class ShootingDistanceRule:
-    """The HAQL rule's play shooting from within ``distance`` of the goal's centre."""
+    """The HAQL rule alone (:class:`teams.RuleTeam`) shooting from within ``distance`` of the goal's centre."""
 
     def __init__(self, distance: float) -> None:
         self.distance = distance
 
     def act(self, obs, deciding: np.ndarray) -> np.ndarray:
-        actions = np.full(deciding.shape, -1, dtype=np.int64)
-        for field, robot in np.argwhere(deciding):
-            holder = obs.holder[field]
-            if holder == robot:
-                to_goal = math.hypot(obs.ball[field, 0] - FIELD.half_length * obs.attack_direction[field], obs.ball[field, 1])
-                actions[field, robot] = KICK if to_goal <= self.distance else Action.DRIBBLE_TO_GOAL
-            else:
-                actions[field, robot] = Action.SUPPORT if holder == 1 - robot else Action.GET_BALL
-        return actions
+        chosen = scripted.scripted_actions(obs.ball, obs.holder, obs.attack_direction, kick_distance=self.distance)
+        return np.where(deciding, chosen, -1).astype(np.int64)
 
     def end_trial(self, obs, fields: np.ndarray) -> None:
         pass

@@ -29,16 +29,22 @@ _HALF_LENGTH = FIELD.half_length
 
 
 @njit
-def holder_play(ball_x, ball_y, attack_direction):
-    """The HAQL rule's action for the ball holder: dribble to the goal, shoot when within range."""
+def holder_play(ball_x, ball_y, attack_direction, kick_distance=RULE_KICK_DISTANCE):
+    """The HAQL rule's action for the ball holder: dribble to the goal, shoot when within range.
+
+    ``kick_distance`` other than the rule's own is for probes only (``tools/diagnose.py rule-range``).
+    """
     to_goal = math.hypot(ball_x - _HALF_LENGTH * attack_direction, ball_y)
-    return _SHOT if to_goal <= RULE_KICK_DISTANCE else _DRIBBLE
+    return _SHOT if to_goal <= kick_distance else _DRIBBLE
 
 
-def scripted_actions(ball: np.ndarray, holder: np.ndarray, attack_direction: np.ndarray) -> np.ndarray:
+def scripted_actions(
+    ball: np.ndarray, holder: np.ndarray, attack_direction: np.ndarray, kick_distance: float = RULE_KICK_DISTANCE
+) -> np.ndarray:
     """The scripted action of each attacker, ``(B, 2)``, for ball ``(B, 2)`` and holder ``(B,)``."""
     ball = np.asarray(ball, dtype=float)
-    with_ball = np.array([holder_play(x, y, float(d)) for (x, y), d in zip(ball, np.asarray(attack_direction))], dtype=np.int64)
+    directions = np.asarray(attack_direction)
+    with_ball = np.array([holder_play(x, y, float(d), kick_distance) for (x, y), d in zip(ball, directions)], dtype=np.int64)
     me = np.arange(2)
     holds = np.asarray(holder)[:, None] == me
     mate_holds = np.asarray(holder)[:, None] == me[::-1]
