@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import pathlib
 import sys
 
@@ -10,9 +9,9 @@ import numpy as np
 import pytest
 
 from cbharl_agents import teams
-from cbharl_sim.config import SimConfig
+from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.soccer import SoccerBatch
-from cbharl_sim.vocabulary import RULE_KICK_DISTANCE
+from cbharl_sim.vocabulary import RULE_KICK_DISTANCE, Action
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tools"))
 import diagnose  # noqa: E402
@@ -20,12 +19,16 @@ import diagnose  # noqa: E402
 pytestmark = pytest.mark.unit
 
 
-@pytest.mark.parametrize("defender_on_field", [True, False])
-def test_the_rule_range_probe_at_the_rules_distance_is_the_rule(defender_on_field):
-    config = dataclasses.replace(SimConfig(), defender_on_field=defender_on_field)
-    probe = teams.play(SoccerBatch(config, 3, range(8)), diagnose.ShootingDistanceRule(RULE_KICK_DISTANCE), 4)
-    rule = teams.play(SoccerBatch(config, 3, range(8)), teams.RuleTeam(), 4)
-    assert np.array_equal(probe, rule)
+@pytest.mark.parametrize("kick_distance, shoots", [(RULE_KICK_DISTANCE, False), (2.1, True)])
+def test_the_rule_range_probe_moves_only_where_the_holder_shoots(kick_distance, shoots):
+    """rule-range's team is the rule alone with another shooting distance: a holder 2 m from the goal shoots
+    only with the longer one; its teammate supports it, as in the rule."""
+    obs = SoccerBatch(SimConfig(), 3, [0]).s
+    obs.ball[0] = [FIELD.half_length - 2.0, 0.0]
+    obs.holder[0] = 0
+    actions = teams.RuleTeam(kick_distance=kick_distance).act(obs, np.ones((1, 2), dtype=bool))
+    assert actions[0, 0] == (Action.KICK_TO_GOAL if shoots else Action.DRIBBLE_TO_GOAL)
+    assert actions[0, 1] == Action.SUPPORT
 
 
 def test_recording_the_holders_values_does_not_change_the_play():

@@ -8,10 +8,10 @@ against the best other available action (keeping the ball), in all trials and in
 that time out.
 
 ``rule-range``: whether any shooting distance lets the HAQL rule's play score 20 % with
-the defender off. The rule's play (DRIBBLE_TO_GOAL, then KICK_TO_GOAL within the given
-distance of the goal's centre; SUPPORT or GET_BALL without the ball) for each distance,
-500 trials each. ``cbharl_sim.scripted.holder_play`` itself shoots within
-``RULE_KICK_DISTANCE``; this probe changes no setting.
+the defender off. The rule alone (``teams.RuleTeam``: DRIBBLE_TO_GOAL, then KICK_TO_GOAL
+within the given distance of the goal's centre; SUPPORT or GET_BALL without the ball) for
+each distance, 500 trials each; the rule itself shoots within ``RULE_KICK_DISTANCE``. This
+probe changes no setting.
 
 Usage:
   tools/wsrun .venv/bin/python tools/diagnose.py kick-values --algorithm q [--sessions 10] [--trials 1000]
@@ -36,7 +36,7 @@ from cbharl_agents import encoder, teams  # noqa: E402
 from cbharl_agents.learner import POLICY_EQUATION_4  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
-from cbharl_sim import availability, scripted  # noqa: E402
+from cbharl_sim import availability  # noqa: E402
 from cbharl_sim.config import SimConfig  # noqa: E402
 from cbharl_sim.soccer import SoccerBatch  # noqa: E402
 from cbharl_sim.vocabulary import Action, Outcome  # noqa: E402
@@ -92,24 +92,10 @@ def kick_values(args: argparse.Namespace) -> None:
               f"{100 * v[:, 3].mean():.1f} %; mean Q: kick {v[:, 1].mean():+.1f}, best other {v[:, 2].mean():+.1f}")
 
 
-class ShootingDistanceRule:
-    """The HAQL rule alone (:class:`teams.RuleTeam`) shooting from within ``distance`` of the goal's centre."""
-
-    def __init__(self, distance: float) -> None:
-        self.distance = distance
-
-    def act(self, obs, deciding: np.ndarray) -> np.ndarray:
-        chosen = scripted.scripted_actions(obs.ball, obs.holder, obs.attack_direction, kick_distance=self.distance)
-        return np.where(deciding, chosen, -1).astype(np.int64)
-
-    def end_trial(self, obs, fields: np.ndarray) -> None:
-        pass
-
-
 def rule_range(args: argparse.Namespace) -> None:
     config = dataclasses.replace(SimConfig(), defender_on_field=not args.defender_off)
     for distance in args.distances:
-        outcomes = teams.play(SoccerBatch(config, args.seed, range(50)), ShootingDistanceRule(distance), 10)
+        outcomes = teams.play(SoccerBatch(config, args.seed, range(50)), teams.RuleTeam(kick_distance=distance), 10)
         print(f"shoot within {distance:.2f} m ({outcomes.size} trials, seed {args.seed}): {outcome_shares(outcomes)}")
 
 

@@ -28,7 +28,7 @@ from cbharl_cbr.retrieval import Retriever
 from cbharl_cbr.tracker import TeamCaseTracker
 from cbharl_sim import availability, scripted, seeding
 from cbharl_sim.soccer import SoccerBatch
-from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS
+from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, RULE_KICK_DISTANCE
 
 ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
 LEARNING_ALGORITHMS = ("q", "haql", "cbhaql")
@@ -111,10 +111,16 @@ class RandomTeam:
 
 class RuleTeam:
     """The HAQL rule alone: the holder's play of the rule (:func:`cbharl_sim.scripted.holder_play`); without
-    the ball, support the teammate holding it, else get the ball (:func:`cbharl_sim.scripted.scripted_actions`)."""
+    the ball, support the teammate holding it, else get the ball (:func:`cbharl_sim.scripted.scripted_actions`).
+
+    ``kick_distance`` other than the rule's own is for probes only (``tools/diagnose.py rule-range``).
+    """
+
+    def __init__(self, kick_distance: float = RULE_KICK_DISTANCE) -> None:
+        self.kick_distance = kick_distance
 
     def act(self, obs, deciding: np.ndarray) -> np.ndarray:
-        chosen = scripted.scripted_actions(obs.ball, obs.holder, obs.attack_direction)
+        chosen = scripted.scripted_actions(obs.ball, obs.holder, obs.attack_direction, self.kick_distance)
         return np.where(deciding, chosen, -1).astype(np.int64)
 
     def end_trial(self, obs, fields: np.ndarray) -> None:
