@@ -9,7 +9,16 @@ import pytest
 
 from cbharl_agents import encoder
 from cbharl_agents.heuristics import NoHeuristic, RuleHeuristic
-from cbharl_agents.learner import POLICY_EXPLOIT, POLICY_GREEDY, LearnerConfig, QTables, RobotLearner
+from cbharl_agents.learner import (
+    H_EVERY_DECISION,
+    H_ONCE,
+    POLICY_EXPLOIT,
+    POLICY_GREEDY,
+    LearnerConfig,
+    QTables,
+    RobotLearner,
+    params,
+)
 from cbharl_sim import availability
 from cbharl_sim.config import SimConfig
 from cbharl_sim.soccer import SoccerBatch
@@ -77,6 +86,29 @@ def test_a_kept_heuristic_can_be_overruled_by_learning_and_a_recomputed_one_cann
         assert q.choose([0], [2], [MINE], [kick])[0] == kick
         q.q[0, 2, kick] -= 50.0  # learning found the suggested action bad
         assert (q.choose([0], [2], [MINE], [kick])[0] != kick) == overruled
+
+
+def test_h_follows_the_current_q_by_default_as_table_3_computes_it():
+    assert LearnerConfig().heuristic_update == "every_decision"
+    # The compiled code reads each choice by its name's code, not by its position among the choices.
+    assert params(LearnerConfig()).heuristic_update == H_EVERY_DECISION
+    assert params(dataclasses.replace(LearnerConfig(), heuristic_update="once")).heuristic_update == H_ONCE
+
+
+def test_frozen_evaluation_keeps_no_heuristic_value():
+    batch = SoccerBatch(SimConfig(), 0, [0])
+    batch.reset()
+    obs = batch.s.observation()
+    obs.ball[0] = obs.pos[0, 0]
+    obs.holder[0] = 0  # I hold the ball: the rule's action is available
+    once = dataclasses.replace(LearnerConfig(), heuristic_update="once")
+    learner = RobotLearner(tables(once, n_states=encoder.N_STATES), 0)
+    suggestion = np.array([HAQL_RULE_ACTION])
+    learner.decide(obs, np.array([0]), suggestion, learning=False)
+    learner.decide(obs, np.array([0]), suggestion, learning=False, policy=POLICY_EXPLOIT)
+    assert np.isnan(learner.tables.h).all()
+    learner.decide(obs, np.array([0]), suggestion)  # training keeps it
+    assert np.isfinite(learner.tables.h).sum() == 1
 
 
 def test_unavailable_actions_are_never_chosen_and_an_unavailable_suggestion_counts_as_none():

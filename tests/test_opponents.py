@@ -95,3 +95,22 @@ def test_a_robbed_attacker_does_not_win_the_clearance_back_at_its_feet(seed):
             break
         farthest = max(farthest, float(np.linalg.norm(s.ball[0] - s.pos[0, 0]) - kernel.CONTACT))
     assert farthest > 0.5
+
+
+def test_the_rules_count_the_defenders_clearances_and_know_a_cleared_ball():
+    """FieldArrays.clearances / defender_touches / cleared_last, the counters behind tools/diagnose.py defender."""
+    config = SimConfig()
+    batch = field(config, ball=(1.4, 0.5), defender=(1.4 + kernel.CONTACT + 0.01, 0.5))
+    s = batch.s
+    for _ in range(40):
+        wait(batch, 1)
+        if s.clearances[0]:
+            break
+    assert s.clearances[0] == 1 and s.defender_touches[0] == 1 and s.cleared_last[0]
+    assert np.linalg.norm(s.ball_vel[0]) > 0.5  # the ball was cleared, not nudged
+    s.holder[0] = 0  # someone has the ball now: its last touch is no longer the clearance
+    s.pos[0, 0] = s.ball[0] - (kernel.CONTACT, 0.0)
+    wait(batch, 1)
+    assert not s.cleared_last[0] and s.clearances[0] == 1
+    batch.reset()
+    assert s.clearances[0] == 0 and s.defender_touches[0] == 0 and not s.cleared_last[0]

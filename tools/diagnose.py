@@ -13,9 +13,17 @@ within the given distance of the goal's centre; SUPPORT or GET_BALL without the 
 each distance, 500 trials each; the rule itself shoots within ``RULE_KICK_DISTANCE``. This
 probe changes no setting.
 
+``defender``: what the defender's clearances do. For each baseline team (CBR alone, the
+rule alone, random play; 500 trials each by default), the defender's clearances per trial,
+the share of them that leave the field (the trial ends out or close with the clearance as
+the ball's last touch) and the share of the team's goals scored after the defender touched
+the ball in that trial (a clearance or a deflection), from the rules' own counters
+(``FieldArrays.clearances``, ``cleared_last``, ``defender_touches``).
+
 Usage:
   tools/wsrun .venv/bin/python tools/diagnose.py kick-values --algorithm q [--sessions 10] [--trials 1000]
   tools/wsrun .venv/bin/python tools/diagnose.py rule-range [--distances 0.9 1.5 2.1]
+  tools/wsrun .venv/bin/python tools/diagnose.py defender [--teams cbr rule random] [--trials 500]
 """
 
 from __future__ import annotations
@@ -32,7 +40,7 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
     sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
-from cbharl_agents import encoder, teams  # noqa: E402
+from cbharl_agents import encoder, protocol, teams  # noqa: E402
 from cbharl_agents.learner import POLICY_EQUATION_4  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
@@ -99,6 +107,38 @@ def rule_range(args: argparse.Namespace) -> None:
         print(f"shoot within {distance:.2f} m ({outcomes.size} trials, seed {args.seed}): {outcome_shares(outcomes)}")
 
 
+def defender_clearances(team_name: str, seed: int, trials: int, fields: int = 50) -> dict[str, float]:
+    """The defender's clearances in ``trials`` trials of baseline ``team_name`` (see the module docstring)."""
+    batch = SoccerBatch(SimConfig(), seed, range(fields))
+    s = batch.s
+    ended = []  # (outcome, clearances, cleared last, defender touches) per trial
+
+    def record(fields: np.ndarray) -> None:
+        ended.extend(zip(s.outcome[fields], s.clearances[fields], s.cleared_last[fields], s.defender_touches[fields]))
+
+    teams.play(batch, protocol.baseline_team(team_name, seed, range(fields)), trials // fields, on_trial_end=record)
+    outcome, clearances, cleared_last, touches = (np.array(column) for column in zip(*ended))
+    left = cleared_last & np.isin(outcome, (Outcome.OUT, Outcome.CLOSE))
+    goals = outcome == Outcome.GOAL
+    return {
+        "trials": len(outcome),
+        "clearances_per_trial": float(clearances.mean()),
+        "clearances_leaving_the_field": 100.0 * left.sum() / max(clearances.sum(), 1),
+        "outs_from_a_clearance": 100.0 * left.sum() / max(np.isin(outcome, (Outcome.OUT, Outcome.CLOSE)).sum(), 1),
+        "goals": 100.0 * goals.mean(),
+        "goals_after_a_defender_touch": 100.0 * (goals & (touches > 0)).sum() / max(goals.sum(), 1),
+    }
+
+
+def defender(args: argparse.Namespace) -> None:
+    for name in args.teams:
+        r = defender_clearances(name, args.seed, args.trials)
+        print(f"{name} ({r['trials']} trials, seed {args.seed}): goals {r['goals']:.1f} %; "
+              f"{r['clearances_per_trial']:.2f} clearances per trial, {r['clearances_leaving_the_field']:.1f} % of them leave "
+              f"the field ({r['outs_from_a_clearance']:.1f} % of the balls out or close); "
+              f"{r['goals_after_a_defender_touch']:.1f} % of the goals come after the defender touched the ball")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
@@ -112,8 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     rule.add_argument("--distances", type=float, nargs="+", default=[0.9, 1.2, 1.5, 1.8, 2.1, 2.4, 2.7])
     rule.add_argument("--seed", type=int, default=7)
     rule.add_argument("--defender-on", dest="defender_off", action="store_false", help="keep the defender on the field")
+    clear = commands.add_parser("defender", help="where the defender's clearances go, and the goals after its touches")
+    clear.add_argument("--teams", nargs="+", choices=protocol.BASELINES, default=["cbr", "rule", "random"])
+    clear.add_argument("--trials", type=int, default=500)
+    clear.add_argument("--seed", type=int, default=7)
     args = parser.parse_args(argv)
-    {"kick-values": kick_values, "rule-range": rule_range}[args.command](args)
+    {"kick-values": kick_values, "rule-range": rule_range, "defender": defender}[args.command](args)
     return 0
 
 

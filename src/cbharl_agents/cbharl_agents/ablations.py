@@ -4,9 +4,9 @@ Each variant is a named :class:`~cbharl_agents.learner.LearnerConfig` value chan
 from the default, everything else equal (the paper's protocol, the same seed, so
 the same start positions and initial tables):
 
-* ``default``: H computed once per (state, action), exploration = P(random) = 0.2;
-* ``h-every-decision``: ``heuristic_update = every_decision`` (H recomputed from
-  the current Q at each decision: the suggestion always wins);
+* ``default``: H from the current Q at each decision (Table 3), exploration = P(random) = 0.2;
+* ``h-once``: ``heuristic_update = once`` (H(s, a) computed the first time the
+  heuristic suggests ``a`` in ``s`` and kept: learning can overrule it);
 * ``exploitation-threshold``: ``exploration_meaning = exploitation_threshold``
   (equation 2 read literally: greedy if q <= p = 0.2, so 80 % random actions).
 
@@ -40,7 +40,7 @@ from cbharl_sim.vocabulary import Outcome
 
 VARIANTS = {
     "default": LearnerConfig(),
-    "h-every-decision": dataclasses.replace(LearnerConfig(), heuristic_update="every_decision"),
+    "h-once": dataclasses.replace(LearnerConfig(), heuristic_update="once"),
     "exploitation-threshold": dataclasses.replace(LearnerConfig(), exploration_meaning="exploitation_threshold"),
 }
 ALGORITHMS = "q,haql,cbhaql"

@@ -18,15 +18,17 @@ heuristic action passed to :meth:`QTables.choose` (see :mod:`cbharl_agents.heuri
 Two readings of the paper are settings (:class:`LearnerConfig`), each with its
 ablation (``make ablations``):
 
-* ``heuristic_update``: when H is computed. ``once`` (default): H(s, a) is
-  computed with equation 5 the first time the heuristic suggests ``a`` in ``s``
-  and kept ("update the values of H as desired", Table 2). Section 6 leaves
-  "the task of how to divert the opponent to the learning process", and HAQL
-  and CB-HAQL "converge to equilibrium": both need learning to be able to
-  overrule a heuristic, which a fixed H allows (once Q(s, a) falls by more than
-  eta). ``every_decision``: H recomputed from the current Q at each decision,
-  so that with xi = 1 the suggested action always wins and learning can never
-  overrule it.
+* ``heuristic_update``: when H is computed. ``every_decision`` (default): H is
+  equation 5 from the current Q at each decision where the heuristic suggests an
+  action, as the paper's Table 3 writes it ("Compute H_t(s,a) using Equation 5
+  with the actions suggested by the case selected", inside the per-step loop;
+  Table 2: "Update the values of H_t(s,a) as desired" at each step; equation 5
+  is written in the current Q). With xi = eta = 1 the suggested action then
+  wins the choice; what Q learns is still Q-learning's (off-policy), which the
+  greedy reading of Table 4 shows. ``once`` (ablation ``h-once``): H(s, a)
+  computed the first time the heuristic suggests ``a`` in ``s`` and kept, so
+  that learning can overrule it once Q(s, a) falls by more than eta. Frozen
+  evaluation never writes a kept H.
 * ``exploration_meaning``: ``random_probability`` (default, the domain notes):
   a random action with probability ``exploration`` (0.2);
   ``exploitation_threshold``: equation 2 read literally, greedy if q <= p, so
@@ -73,6 +75,12 @@ from cbharl_sim.vocabulary import Outcome
 _BLOCK = 256  # decisions of draws made ahead per table
 _TIMEOUT = int(Outcome.TIMEOUT)  # the one ending a terminal update bootstraps from
 
+# The values of the two choice settings, as the compiled code reads them.
+H_EVERY_DECISION, H_ONCE = 1.0, 2.0
+HEURISTIC_UPDATE = {"every_decision": H_EVERY_DECISION, "once": H_ONCE}
+EXPLORE_RANDOM_PROBABILITY, EXPLORE_EXPLOITATION_THRESHOLD = 1.0, 2.0
+EXPLORATION_MEANING = {"random_probability": EXPLORE_RANDOM_PROBABILITY, "exploitation_threshold": EXPLORE_EXPLOITATION_THRESHOLD}
+
 
 @dataclasses.dataclass(frozen=True)
 class LearnerConfig:
@@ -85,23 +93,22 @@ class LearnerConfig:
     xi: float = setting(1.0, "Weight of the heuristic in the choice (equation 4)", low=0.0, high=100.0)
     q_init_high: float = setting(1.0, "Q values start uniformly in [0, q_init_high]", low=0.0, high=100.0)
     heuristic_update: str = setting(
-        "once", "once: H(s,a) computed with equation 5 the first time the heuristic suggests a in s, then kept; "
-        "every_decision: recomputed from the current Q at each decision (the suggestion then always wins)",
-        choices=("once", "every_decision"),
+        "every_decision", "every_decision: H of equation 5 from the current Q at each decision (Table 3; with xi = eta = 1 "
+        "the suggestion wins the choice); once: computed the first time the heuristic suggests a in s, then kept",
+        choices=tuple(HEURISTIC_UPDATE),
     )
     exploration_meaning: str = setting(
         "random_probability", "random_probability: exploration is the probability of a random action; "
         "exploitation_threshold: equation 2 literally, greedy if q <= exploration (random with 1 - exploration)",
-        choices=("random_probability", "exploitation_threshold"),
+        choices=tuple(EXPLORATION_MEANING),
     )
 
 
 #: The config as numba reads it (a namedtuple of floats, one per LearnerConfig field; a
-#: choice setting as the index of its value among its choices).
+#: choice setting as its value's code in :data:`CHOICE_CODES`).
 Params = collections.namedtuple("Params", [f.name for f in dataclasses.fields(LearnerConfig)])
-_CHOICES = {f.name: f.metadata["choices"] for f in dataclasses.fields(LearnerConfig) if f.metadata.get("choices")}
-H_ONCE = 0.0  # heuristic_update = once (every_decision is 1.0)
-EXPLORE_EXPLOITATION_THRESHOLD = 1.0  # exploration_meaning = exploitation_threshold (random_probability is 0.0)
+#: The code of each value of each choice setting, by name (so the order of a setting's choices means nothing).
+CHOICE_CODES = {"heuristic_update": HEURISTIC_UPDATE, "exploration_meaning": EXPLORATION_MEANING}
 
 #: How a decision chooses: training and the three evaluation readings of Table 4.
 POLICY_EQUATION_4 = 0  # equation 4 with exploration (training; reading B, "as trained")
@@ -111,7 +118,7 @@ POLICY_EXPLOIT = 2  # equation 4 without exploration, no draws (reading C)
 
 def params(config: LearnerConfig) -> Params:
     value = lambda name: getattr(config, name)  # noqa: E731
-    return Params(*(float(_CHOICES[n].index(value(n)) if n in _CHOICES else value(n)) for n in Params._fields))
+    return Params(*(CHOICE_CODES[n][value(n)] if n in CHOICE_CODES else float(value(n)) for n in Params._fields))
 
 
 #: What a decision reads and writes of a :class:`RobotLearner` (its own arrays, not copies), for numba:
@@ -136,20 +143,22 @@ def _best(row, mask):
 
 
 @njit
-def _h_value(q, h, t, state, a, mask, eta, once):
-    """H(s, a) of equation 5 for the suggested (available) action ``a``; kept in ``h`` when ``once``."""
+def _h_value(q, h, t, state, a, mask, eta, once, learning):
+    """H(s, a) of equation 5 for the suggested (available) action ``a``, from the current Q; with ``once``, the
+    value kept in ``h`` (computed and kept at its first use while ``learning``: a frozen table keeps nothing)."""
     if once and not np.isnan(h[t, state, a]):
         return h[t, state, a]
     value = _best(q[t, state], mask)[1] - q[t, state, a] + eta
-    if once:
+    if once and learning:
         h[t, state, a] = value
     return value
 
 
 @njit
-def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring):
+def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring, learning):
     """Equation 4 on table ``t`` over the actions of ``mask`` (equation 2 if ``suggested`` is -1 or
-    unavailable); ``exploring``: with its random actions, from the table's next two draws (else none)."""
+    unavailable); ``exploring``: with its random actions, from the table's next two draws (else none);
+    ``learning``: the table is not frozen (a kept H may be written)."""
     explore = False
     if exploring:
         u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
@@ -171,7 +180,7 @@ def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring):
     row = q[t, state]
     if suggested < 0 or not (mask >> suggested) & 1:
         return _best(row, mask)[0]
-    bonus = p.xi * _h_value(q, h, t, state, suggested, mask, p.eta, p.heuristic_update == H_ONCE)
+    bonus = p.xi * _h_value(q, h, t, state, suggested, mask, p.eta, p.heuristic_update == H_ONCE, learning)
     best, best_value = -1, -np.inf
     for a in range(len(row)):
         if (mask >> a) & 1:
@@ -213,7 +222,7 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
         action = _best(learner.q[t, state], mask)[0]
     else:
         action = _choose_one(learner.q, learner.h, t, state, suggested, mask, learner.draws, learner.draw_cursor, p,
-                             policy == POLICY_EQUATION_4)  # fmt: skip
+                             policy == POLICY_EQUATION_4, learning)  # fmt: skip
     learner.pending_state[t] = state
     learner.pending_action[t] = action
     learner.return_at_decision[t] = trial_return
@@ -311,7 +320,7 @@ class QTables:
         """Equation 4 for each (table, state) among the actions of ``masks``, with the heuristic's action or -1."""
         tables = np.asarray(tables, dtype=np.int64)
         actions = np.array([
-            _choose_one(self.q, self.h, t, s, a, m, self.draws, self.draw_cursor, params(self.config), True)
+            _choose_one(self.q, self.h, t, s, a, m, self.draws, self.draw_cursor, params(self.config), True, True)
             for t, s, m, a in zip(tables, np.asarray(states, np.int64), np.asarray(masks, np.int64), np.asarray(suggested, np.int64))
         ], dtype=np.int64)  # fmt: skip
         self.refill_used_up(tables)
@@ -320,14 +329,14 @@ class QTables:
     def heuristic(self, tables: np.ndarray, states: np.ndarray, masks: np.ndarray, suggested: np.ndarray) -> np.ndarray:
         """H of equation 5, ``(n, n_actions)``: zero but for each suggested available action (-1: none).
 
-        With ``heuristic_update = once`` this computes and keeps the values it has not kept yet.
+        A query: with ``heuristic_update = once`` it reads the kept values and keeps none (a choice does).
         """
         h = np.zeros((len(tables), self.n_actions))
         p = params(self.config)
         for k, (t, s, m, a) in enumerate(zip(np.asarray(tables, np.int64), np.asarray(states, np.int64),
                                              np.asarray(masks, np.int64), np.asarray(suggested, np.int64))):  # fmt: skip
             if availability.is_available(m, a):
-                h[k, a] = _h_value(self.q, self.h, t, s, a, m, p.eta, p.heuristic_update == H_ONCE)
+                h[k, a] = _h_value(self.q, self.h, t, s, a, m, p.eta, p.heuristic_update == H_ONCE, False)
         return h
 
     def update(self, tables, states, actions, rewards, next_states, next_masks, bootstrap) -> np.ndarray:

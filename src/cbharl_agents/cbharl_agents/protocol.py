@@ -254,19 +254,23 @@ def run_baseline(
     """``trials[k]`` trials of baseline ``name`` (cbr, random, rule) on session ``sessions[k]``'s field."""
     n = len(sessions)
     batch = SoccerBatch(sim_config, config.seed, sessions)
-    if name == "cbr":
-        team = CBRTeam(TeamCaseTracker(retriever if retriever is not None else Retriever(load_case_base()), n))
-    elif name == "random":
-        team = RandomTeam(
-            [[seeding.generator(config.seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, r)) for r in range(N_ATTACKERS)]
-             for s in sessions]  # fmt: skip
-        )
-    elif name == "rule":
-        team = RuleTeam()
-    else:
-        raise ValueError(f"unknown baseline {name!r}; known: {', '.join(BASELINES)}")
+    team = baseline_team(name, config.seed, sessions, retriever)
     phases = [Phase(name, np.asarray(trials, dtype=np.int64), team)]
     return play_phases(batch, phases, on_trials=_reporter(np.full(n, name), report))[name]
+
+
+def baseline_team(name: str, run_seed: int, sessions: Sequence[int], retriever: Retriever | None = None):
+    """The team of baseline ``name`` (cbr, random, rule) on one field per session."""
+    if name == "cbr":
+        return CBRTeam(TeamCaseTracker(retriever if retriever is not None else Retriever(load_case_base()), len(sessions)))
+    if name == "random":
+        return RandomTeam(
+            [[seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, r)) for r in range(N_ATTACKERS)]
+             for s in sessions]  # fmt: skip
+        )
+    if name == "rule":
+        return RuleTeam()
+    raise ValueError(f"unknown baseline {name!r}; known: {', '.join(BASELINES)}")
 
 
 def wrong_case_file(config: ExperimentConfig) -> pathlib.Path:

@@ -20,7 +20,7 @@
     eta: 1.0  # Margin of the heuristic action over the best Q value (equation 5); a number >= 0 and <= 100
     xi: 1.0  # Weight of the heuristic in the choice (equation 4); a number >= 0 and <= 100
     q_init_high: 1.0  # Q values start uniformly in [0, q_init_high]; a number >= 0 and <= 100
-    heuristic_update: "once"  # once: H(s,a) computed with equation 5 the first time the heuristic suggests a in s, then kept; every_decision: recomputed from the current Q at each decision (the suggestion then always wins); one of 'once', 'every_decision'
+    heuristic_update: "every_decision"  # every_decision: H of equation 5 from the current Q at each decision (Table 3; with xi = eta = 1 the suggestion wins the choice); once: computed the first time the heuristic suggests a in s, then kept; one of 'every_decision', 'once'
     exploration_meaning: "random_probability"  # random_probability: exploration is the probability of a random action; exploitation_threshold: equation 2 literally, greedy if q <= exploration (random with 1 - exploration); one of 'random_probability', 'exploitation_threshold'
     # --- NodeSettings ---
     executor: "single"  # The rclpy executor that spins the node: single: SingleThreadedExecutor; events: rclpy.experimental.EventsExecutor (C++ event queue), spun in timed spin_once calls; one of 'single', 'events'

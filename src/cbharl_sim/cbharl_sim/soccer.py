@@ -216,6 +216,9 @@ class FieldArrays:
     action_time: np.ndarray  # (B, 2) time since the action started [s]
     kicked: np.ndarray  # (B, 2) bool: the kick or pass of the current action has left
     ghost: np.ndarray  # (B,) robot the ball just left and passes through until clear of it, -1 if none
+    clearances: np.ndarray  # (B,) the defender's clearances in this trial
+    defender_touches: np.ndarray  # (B,) the defender's touches of the ball in this trial (clearances, deflections)
+    cleared_last: np.ndarray  # (B,) bool: the ball's last touch was the defender's clearance
     start: np.ndarray  # (B, 2, 2) where the current action started (dribble distance)
     must_decide: np.ndarray  # (B, 2) bool
     decision_step: np.ndarray  # (B, 2) step at which the robot started waiting
@@ -343,6 +346,9 @@ class SoccerBatch:
             action_time=np.zeros((n, 2)),
             kicked=np.zeros((n, 2), dtype=bool),
             ghost=np.full(n, -1, dtype=np.int64),
+            clearances=np.zeros(n, dtype=np.int64),
+            defender_touches=np.zeros(n, dtype=np.int64),
+            cleared_last=np.zeros(n, dtype=bool),
             start=np.zeros((n, 2, 2)),
             must_decide=np.zeros((n, 2), dtype=bool),
             decision_step=np.zeros((n, 2), dtype=np.int64),
@@ -444,6 +450,9 @@ class SoccerBatch:
             s.pos[i, :2], s.heading[i, :2] = self._start_poses(i, d, centres)
         s.holder[idx] = -1
         s.ghost[idx] = -1
+        s.clearances[idx] = 0
+        s.defender_touches[idx] = 0
+        s.cleared_last[idx] = False
         s.action[idx] = ACTION_NONE
         s.action_time[idx] = 0.0
         s.kicked[idx] = False

@@ -60,7 +60,8 @@ def params(config: SimConfig) -> Params:
 #: ``(B, block, N_NORMAL)``, with ``cursor`` ``(B,)``, its next row.
 BatchArrays = collections.namedtuple(
     "BatchArrays",
-    "ball ball_vel pos vel heading holder action action_time kicked ghost start must_decide decision_step decisions "
+    "ball ball_vel pos vel heading holder action action_time kicked ghost clearances defender_touches cleared_last start "
+    "must_decide decision_step decisions "
     "attack_direction trial step outcome trial_return done uniform normal cursor",
 )
 
@@ -191,6 +192,7 @@ def advance(p, b, reward):
     action, action_time, kicked, start, must_decide = b.action, b.action_time, b.kicked, b.start, b.must_decide
     decision_step, step, outcome, done, attack_direction = b.decision_step, b.step, b.outcome, b.done, b.attack_direction
     trial_return = b.trial_return
+    clearances, defender_touches, cleared_last = b.clearances, b.defender_touches, b.cleared_last
     uniform, normal, cursor = b.uniform, b.normal, b.cursor
     dt = p.dt
     for i in range(ball.shape[0]):
@@ -363,10 +365,13 @@ def advance(p, b, reward):
             direction = (math.pi if d > 0 else 0.0) + sweep * p.clear_side_angle + p.clear_angle_noise * z[N_CLEAR_ANGLE]
             speed = p.clear_speed * max(0.1, 1 + 0.2 * z[N_CLEAR_SPEED])
             vx, vy = speed * math.cos(direction), speed * math.sin(direction)
+            clearances[i] += 1
+            defender_touches[i] += 1
         if release or stolen:
             ghost[i] = h  # the ball leaves its holder's front, through its body
         if release or clear:
             h = -1
+        cleared_last[i] = clear or (cleared_last[i] and h < 0 and not release)
         if goalie_gap <= p.opponent_reach:
             result = O_BLOCK
 
@@ -407,6 +412,9 @@ def advance(p, b, reward):
                 result = O_BLOCK
             elif first >= 0:
                 trap = first < 2 and new_speed <= p.receive_max_speed and u[U_RECEIVE + first] < p.receive_probability
+                cleared_last[i] = False
+                if first == 2:
+                    defender_touches[i] += 1
                 if trap:
                     h = first
                     if action[i, h] != NONE:
