@@ -1,7 +1,7 @@
 """The simulator is frozen at its calibration (domain notes, "Reproduce what, exactly").
 
 ``docs/calibration.json`` records the last calibration on the paper's CBR row
-(``tools/calibrate.py``; calibration 3, rules v4): the tuned parameters, the rows
+(``tools/calibrate.py``; calibration 4, rules v5): the tuned parameters, the rows
 it measured and the hash of the case file it ran with. A change of a calibrated
 default, of the rules or of the case base is a re-calibration, to be run and
 recorded, not an edit: the check row is measured again here and must come out
@@ -15,6 +15,7 @@ import json
 import pathlib
 import sys
 
+import numpy as np
 import pytest
 
 from cbharl_cbr.casebase import default_case_file
@@ -53,18 +54,31 @@ def test_the_case_base_is_the_one_the_calibration_ran_with(record):
 
 
 def test_the_check_row_measured_now_is_the_recorded_one_and_within_the_target(record):
-    """The rules, cases and defaults of this tree give the recorded row on the check seed, bit for bit."""
-    row = calibrate.cbr_row(SimConfig(), record["check_seed"], record["check_trials"])
+    """The rules, cases and defaults of this tree give the recorded rows on the check seeds, bit for bit."""
+    rows = {str(seed): calibrate.cbr_row(SimConfig(), seed, calibrate.TRIALS) for seed in record["check_seed"]}
+    assert rows.keys() == record["check_rows"].keys()
+    for seed, recorded in record["check_rows"].items():
+        assert rows[seed] == pytest.approx(recorded, abs=1e-9), seed
+    row = calibrate.pooled(list(rows.values()))
     assert row == pytest.approx(record["check_row"], abs=1e-9)
-    assert record["check_seed"] not in record["tune_seed"]  # held out
+    assert record["check_trials"] == calibrate.TRIALS * len(rows)
+    assert not set(record["check_seed"]) & set(record["tune_seed"])  # held out
     assert record["paper_cbr_row"] == calibrate.PAPER_CBR
-    gap = max(abs(row[k] - v) for k, v in calibrate.PAPER_CBR.items())
-    assert gap <= calibrate.TOLERANCE
-    # What the record concludes follows from this row and today's limits (calibration 2 missed its timeout
-    # limit on the check seed, 2.6 % against 2 %; calibration 3 meets both: docs/learners-and-experiment.md).
+    gap = calibrate.outcome_gap(row)
+    assert gap <= calibrate.TOLERANCE and row["timeout"] <= calibrate.MAX_TIMEOUT
+    # What the record concludes follows from these rows and today's limits.
     assert record["check_outcome_gap"] == pytest.approx(gap, abs=1e-9)
     assert record["check_distance"] == pytest.approx(calibrate.distance(row), abs=1e-9)
     assert record["outcomes_within_tolerance_on_check_seed"] == (gap <= calibrate.TOLERANCE)
     assert record["timeouts_within_limit_on_check_seed"] == (row["timeout"] <= calibrate.MAX_TIMEOUT)
     assert record["within_tolerance_on_check_seed"] == (calibrate.distance(row) <= calibrate.TOLERANCE
                                                         and row["timeout"] <= calibrate.MAX_TIMEOUT)  # fmt: skip
+
+
+def test_no_search_looked_at_the_check_seeds(record):
+    """Calibration 4 is checked on seeds that no earlier search tuned or checked on."""
+    earlier = set()
+    for search in record["history"]:
+        earlier |= set(search.get("tune_seed") or []) | set(np.atleast_1d(search.get("check_seed") or []).tolist())
+    earlier |= {1, 2, 3, 4, 5}  # calibrations 1-3 (their history entries predate the seeds' record)
+    assert not set(record["check_seed"]) & earlier

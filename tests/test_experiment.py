@@ -191,7 +191,9 @@ def test_claims_are_computed_from_the_data():
         raw = _synthetic_raw(config, goals, outs)
         table = ex.table4(raw, config)
         claims = ex.check_claims(raw, config, table, ex.curve_tests(raw, config), ex.difference_tests(raw, config))
-        return {c["claim"].split(" [")[0]: c["holds"] for c in claims if c["reading"] in (ex.PRIMARY_READING, "train")}
+        learned = "CB-HAQL with wrong cases learns what HAQL and Q-learning learn"  # read on the greedy reading only
+        return {c["claim"].split(" [")[0]: c["holds"] for c in claims
+                if c["reading"] in (ex.PRIMARY_READING, "train") or c["claim"].startswith(learned)}  # fmt: skip
 
     paper_like = verdicts({"q": 0.02, "haql": 0.16, "cbhaql": 0.4, "cbhaql_wrong": 0.16, "cbr": 0.35},
                           {"q": 0.74, "haql": 0.6, "cbhaql": 0.17, "cbhaql_wrong": 0.6})  # fmt: skip
@@ -200,6 +202,7 @@ def test_claims_are_computed_from_the_data():
     assert paper_like["CB-HAQL at least as good as CBR alone in goals"]
     assert not paper_like["CB-HAQL better than HAQL early and comparable late"]  # better throughout: not comparable late
     assert paper_like["CB-HAQL with wrong cases reaches HAQL's level"]
+    assert paper_like["CB-HAQL with wrong cases learns what HAQL and Q-learning learn"]
     reversed_ = verdicts({"q": 0.4, "haql": 0.16, "cbhaql": 0.02, "cbhaql_wrong": 0.01, "cbr": 0.35},
                          {"q": 0.1, "haql": 0.6, "cbhaql": 0.7, "cbhaql_wrong": 0.7})  # fmt: skip
     assert not any(reversed_.values())

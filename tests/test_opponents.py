@@ -94,7 +94,7 @@ def test_a_robbed_attacker_does_not_win_the_clearance_back_at_its_feet(seed):
         if s.done[0] or s.holder[0] >= 0 and farthest > 0:
             break
         farthest = max(farthest, float(np.linalg.norm(s.ball[0] - s.pos[0, 0]) - kernel.CONTACT))
-    assert farthest > 0.5
+    assert farthest > 2 * 0.12  # the fault's signature is a gap of about 0 (grabbed on the next tick); a weak clearance rolls < 1 m
 
 
 def test_the_rules_count_the_defenders_clearances_and_know_a_cleared_ball():
@@ -114,3 +114,32 @@ def test_the_rules_count_the_defenders_clearances_and_know_a_cleared_ball():
     assert not s.cleared_last[0] and s.clearances[0] == 1
     batch.reset()
     assert s.clearances[0] == 0 and s.defender_touches[0] == 0 and not s.cleared_last[0]
+
+
+@pytest.mark.parametrize("attack_direction", [1, -1])
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_the_defender_clears_with_an_aibo_kick_away_from_its_goal_towards_the_nearer_touch_line(attack_direction, side):
+    """Rules v5: the clearance is the attackers' kick (speed and its noises), clear_angle off straight back."""
+    config = SimConfig()
+    velocities = []
+    for seed in range(40):
+        batch = SoccerBatch(config, seed, [0], attack_direction=attack_direction)
+        batch.reset()
+        s = batch.s
+        s.pos[0, :2] = [[-2.5 * attack_direction, -1.5], [-2.5 * attack_direction, 1.5]]
+        ball = np.array([1.4 * attack_direction, 0.5 * side])
+        s.ball[0] = ball
+        s.pos[0, DEFENDER] = ball + (attack_direction * (kernel.CONTACT + 0.01), 0.0)  # between the ball and its goal
+        for _ in range(40):
+            wait(batch, 1)
+            if s.clearances[0]:
+                break
+        assert s.clearances[0] == 1
+        velocities.append(s.ball_vel[0].copy())
+    v = np.array(velocities)
+    speed = np.linalg.norm(v, axis=1) + config.ball_friction * config.dt  # as kicked, before this tick's roll
+    angle_off_back = np.arctan2(v[:, 1] * side, -v[:, 0] * attack_direction)  # + towards the nearer touch line
+    assert np.all(-v[:, 0] * attack_direction > 0)  # away from its goal
+    assert np.median(angle_off_back) == pytest.approx(config.clear_angle, abs=2.5 * config.kick_angle_noise / np.sqrt(40) + 0.02)
+    assert np.std(angle_off_back) == pytest.approx(config.kick_angle_noise, rel=0.4)
+    assert np.mean(speed) == pytest.approx(config.kick_speed, rel=3 * config.kick_speed_noise / np.sqrt(40))

@@ -5,8 +5,8 @@ learning, so its outcome rates are the one place where the simulator meets the
 paper: goal 35, close 5, blocked 38, out 22 (%, 500 trials). This tool searches
 the simulator's noise and opponent parameters (:data:`TUNED`, nothing else: not
 the cases, not the learners) for the point where CBR-alone over 500 trials on
-the tuning seed is within TOLERANCE points of each number with at most 2% timeouts,
-then measures the row on a different seed and writes both to
+the tuning seeds is within TOLERANCE points of each number with at most 2% timeouts,
+then measures the row on check seeds no search has tuned on, TRIALS trials each, and writes both to
 ``results/calibration/calibration.json`` (atomically, with the git commit and
 the case file's hash). The record of the calibration that set the defaults is
 ``docs/calibration.json``; a test holds the defaults and the case file to it.
@@ -15,7 +15,7 @@ Search: a scrambled Sobol sample of the box, then Nelder-Mead from the best
 point; the objective is the largest distance in points to the paper's row (plus
 the timeouts above 2%), on fixed seeds, so it is deterministic.
 
-Usage: python tools/calibrate.py [--tune-seed 1 3] [--check-seed 2] [--samples 128] [--polish 200]
+Usage: python tools/calibrate.py [--tune-seed 11 12 13 14] [--check-seed 21 22] [--samples 128] [--polish 200]
        [--timeout-weight 1] [--number N --reason TEXT] [--out FILE]
 """
 
@@ -69,9 +69,6 @@ TUNED = {
     "goalie_speed": (0.15, 0.3),
     "defender_speed": (0.15, 0.3),
     "steal_rate": (0.2, 4.0),
-    "clear_speed": (0.8, 2.5),
-    "clear_side_angle": (0.3, 1.5),
-    "clear_angle_noise": (0.05, 0.8),
     "opponent_reaction_time": (0.0, 0.8),
 }
 
@@ -89,9 +86,14 @@ def cbr_row(config: SimConfig, seed: int, trials: int = TRIALS) -> dict[str, flo
     return {o.name.lower(): 100.0 * float((outcomes == o).mean()) for o in Outcome if o != Outcome.NONE}
 
 
+def outcome_gap(row: dict[str, float]) -> float:
+    """Largest gap to the paper's row in points."""
+    return max(abs(row[k] - v) for k, v in PAPER_CBR.items())
+
+
 def distance(row: dict[str, float], max_timeout: float = MAX_TIMEOUT, timeout_weight: float = 1.0) -> float:
-    """Largest gap to the paper's row in points, plus ``timeout_weight`` times the timeouts above ``max_timeout``."""
-    return max(abs(row[k] - v) for k, v in PAPER_CBR.items()) + timeout_weight * max(0.0, row["timeout"] - max_timeout)
+    """:func:`outcome_gap` plus ``timeout_weight`` times the timeouts above ``max_timeout``."""
+    return outcome_gap(row) + timeout_weight * max(0.0, row["timeout"] - max_timeout)
 
 
 def _row_of(args: tuple[np.ndarray, int]) -> dict[str, float]:
@@ -106,16 +108,17 @@ def pooled(rows: list[dict[str, float]]) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--tune-seed", type=int, nargs="+", default=[1, 3],
-                        help="seeds tuned on together, TUNE_TRIALS trials each (calibration 1 tuned on seed 1 alone)")
-    parser.add_argument("--check-seed", type=int, default=2)
+    parser.add_argument("--tune-seed", type=int, nargs="+", default=[11, 12, 13, 14],
+                        help="seeds tuned on together, TUNE_TRIALS trials each (calibrations 1-3 tuned on seeds 1, 3, 4, 5)")
+    parser.add_argument("--check-seed", type=int, nargs="+", default=[21, 22],
+                        help="held-out seeds, TRIALS trials each, judged pooled (calibrations 1-3 checked on seed 2)")
     parser.add_argument("--samples", type=int, default=128, help="Sobol points (a power of 2 is best)")
     parser.add_argument("--polish", type=int, default=200, help="Nelder-Mead evaluations after the sample")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", default=str(REPO / "results" / "calibration" / "calibration.json"))
-    parser.add_argument("--number", type=int, default=2, help="which calibration of the project this is")
+    parser.add_argument("--number", type=int, default=4, help="which calibration of the project this is")
     parser.add_argument("--reason", default="", help="why the simulator is calibrated again (recorded)")
-    parser.add_argument("--timeout-weight", type=float, default=1.0,
+    parser.add_argument("--timeout-weight", type=float, default=10.0,
                         help="points of the search objective per point of tuning-seed timeouts above "
                              f"{TUNE_MAX_TIMEOUT} %% (a large weight makes the limit nearly a constraint)")
     args = parser.parse_args(argv)
@@ -144,7 +147,10 @@ def main(argv: list[str] | None = None) -> int:
     tuned = np.array([round(float(v), 4) for v in np.clip(result.x if result.fun <= min(scores) else best, lo, hi)])
     config = configured(tuned)
     tune_row = pooled([cbr_row(config, seed, TUNE_TRIALS) for seed in seeds])
-    check_row = cbr_row(config, args.check_seed)
+    if set(args.check_seed) & set(seeds):
+        parser.error(f"--check-seed {args.check_seed} must be held out of --tune-seed {seeds}")
+    check_rows = {str(seed): cbr_row(config, seed) for seed in args.check_seed}
+    check_row = pooled(list(check_rows.values()))
     report = {
         "calibration": args.number,
         "reason": args.reason,
@@ -153,12 +159,16 @@ def main(argv: list[str] | None = None) -> int:
         "tune_seed": seeds,
         "timeout_weight": args.timeout_weight,
         "tune_row": tune_row,
-        "check_seed": args.check_seed,
+        "check_seed": list(args.check_seed),
+        "check_rows": check_rows,
         "check_row": check_row,
         "check_distance": distance(check_row),
+        "check_outcome_gap": outcome_gap(check_row),
+        "outcomes_within_tolerance_on_check_seed": outcome_gap(check_row) <= TOLERANCE,
+        "timeouts_within_limit_on_check_seed": check_row["timeout"] <= MAX_TIMEOUT,
         "within_tolerance_on_check_seed": distance(check_row) <= TOLERANCE and check_row["timeout"] <= MAX_TIMEOUT,
         "tune_trials": TUNE_TRIALS * len(seeds),
-        "check_trials": TRIALS,
+        "check_trials": TRIALS * len(args.check_seed),
         "evaluations": len(points) + int(result.nfev),
         "seconds": round(time.time() - start, 1),
         "case_file_sha256": hashlib.sha256(default_case_file().read_bytes()).hexdigest(),

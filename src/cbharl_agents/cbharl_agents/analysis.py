@@ -37,7 +37,10 @@ METRIC_OUTCOMES = {
     "timeout": (Outcome.TIMEOUT,),
 }
 #: The windowed t-test comparisons (first better than second).
-COMPARISONS = (("cbhaql", "haql"), ("cbhaql", "q"), ("haql", "q"), ("cbhaql_wrong", "haql"))
+COMPARISONS = (("cbhaql", "haql"), ("cbhaql", "q"), ("haql", "q"), ("cbhaql_wrong", "haql"), ("cbhaql_wrong", "q"))
+#: Where the paper's wrong-case claim is read: "the agent will learn the optimal solution anyway, by using the
+#: RL component" is about what Q learns (off-policy), so the greedy reading; beside it, the training curves.
+WRONG_CASES_READING = "greedy"
 
 
 def rate(outcomes: np.ndarray, metric: str) -> np.ndarray:
@@ -236,7 +239,28 @@ def check_claims(raw: dict, config: ExperimentConfig, table: dict, curves: dict,
         })  # fmt: skip
     if {"cbhaql_wrong", "haql"} <= algorithms:
         claims.append(_wrong_cases_claim(raw, config))
+    if {"cbhaql_wrong", "haql", "q"} <= algorithms:
+        claims.append(_wrong_cases_learned_claim(table, diffs, config))
     return claims
+
+
+def _wrong_cases_learned_claim(table: dict, diffs: dict, config: ExperimentConfig) -> dict:
+    """Claim 5 where the paper makes it: what Q learns with wrong cases, played greedily, is not significantly
+    below what HAQL's and Q-learning's tables learn (two-sided, per-session goal rates)."""
+    reading = WRONG_CASES_READING
+    rows, tests = table[reading], diffs[reading]
+    below = {}
+    for other in ("haql", "q"):
+        test = tests[f"cbhaql_wrong_vs_{other}:goal"]
+        below[other] = test["p_two_sided"] < config.alpha and test["mean_a"] < test["mean_b"]
+    return {
+        "claim": f"CB-HAQL with wrong cases learns what HAQL and Q-learning learn [{READING_LETTER[reading]}: {reading}]",
+        "reading": reading,
+        "holds": not any(below.values()),
+        "detail": f"goal % wrong cases {rows['cbhaql_wrong']['goal']:.1f}, HAQL {rows['haql']['goal']:.1f}, "
+                  f"Q {rows['q']['goal']:.1f}; two-sided p vs HAQL {tests['cbhaql_wrong_vs_haql:goal']['p_two_sided']:.3g}, "
+                  f"vs Q {tests['cbhaql_wrong_vs_q:goal']['p_two_sided']:.3g}",
+    }  # fmt: skip
 
 
 def _wrong_cases_claim(raw: dict, config: ExperimentConfig) -> dict:

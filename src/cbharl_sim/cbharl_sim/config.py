@@ -61,13 +61,13 @@ class SimConfig:
         low=0.5, high=10.0,
     )
     dribble_loss_rate: float = setting(
-        0.1067, "Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt) (calibrated)", low=0.0, high=5.0
+        0.0211, "Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt) (calibrated)", low=0.0, high=5.0
     )
     # Taking the ball.
     grab_reach: float = setting(0.05, "Gap between robot and ball at which a grab is tried [m]", low=0.0, high=0.2)
-    grab_success: float = setting(0.916, "Probability that a grab takes the ball (calibrated)", low=0.0, high=1.0)
+    grab_success: float = setting(0.939, "Probability that a grab takes the ball (calibrated)", low=0.0, high=1.0)
     receive_probability: float = setting(
-        0.8832, "Probability that an attacker traps a rolling ball that reaches it (calibrated)", low=0.0, high=1.0
+        0.4673, "Probability that an attacker traps a rolling ball that reaches it (calibrated)", low=0.0, high=1.0
     )
     receive_max_speed: float = setting(1.6, "Fastest ball an attacker can trap [m/s]", low=0.0, high=5.0)
     loose_ball_speed: float = setting(
@@ -92,7 +92,7 @@ class SimConfig:
     )
     pass_angle_noise: float = setting(0.12, "Standard deviation of the pass direction [rad]", low=0.0, high=1.0)
     miskick_probability: float = setting(
-        0.1751, "Probability that a kick or pass fails and the ball dribbles off sideways (calibrated)", low=0.0, high=1.0
+        0.0614, "Probability that a kick or pass fails and the ball dribbles off sideways (calibrated)", low=0.0, high=1.0
     )
     aim_tolerance: float = setting(0.15, "Heading error at which a turn to aim ends and the kick starts [rad]", low=0.01, high=0.5)
     kick_recovery: float = setting(0.4, "Time a kick or pass takes after the ball leaves [s]", low=0.05, high=2.0)
@@ -107,21 +107,21 @@ class SimConfig:
     ball_friction: float = setting(0.5, "Deceleration of a rolling ball [m/s^2]", low=0.05, high=5.0)
     ball_restitution: float = setting(0.3, "Fraction of normal speed a ball keeps bouncing off a robot", low=0.0, high=1.0)
     # Opponents (reactive behaviours of the paper, section 6).
-    defender_speed: float = setting(0.2351, "Defender's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
-    goalie_speed: float = setting(0.153, "Goalie's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
+    defender_speed: float = setting(0.2594, "Defender's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
+    goalie_speed: float = setting(0.2017, "Goalie's walking speed [m/s] (calibrated)", low=0.05, high=0.5)
     goalie_depth: float = setting(
-        0.4095, "While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated)",
+        0.4494, "While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated)",
         low=0.12, high=0.65,
     )
     goalie_tracking: float = setting(
-        0.108, "How far the goalie follows the ball sideways while the ball is outside its area: 1 stands on the line from "
+        0.3412, "How far the goalie follows the ball sideways while the ball is outside its area: 1 stands on the line from "
         "the ball to the goal's centre, 0 stays in front of the goal's centre, facing the ball (calibrated)", low=0.0, high=1.0,
     )
     opponent_reaction_time: float = setting(
-        0.5804, "Opponents act on the ball as it was this long ago (vision and walking latency) [s] (calibrated)",
+        0.7008, "Opponents act on the ball as it was this long ago (vision and walking latency) [s] (calibrated)",
         low=0.0, high=1.0,
     )
-    opponent_reach: float = setting(0.0342, "Gap at which an opponent touches the ball [m] (calibrated)", low=0.0, high=0.2)
+    opponent_reach: float = setting(0.0, "Gap at which an opponent touches the ball [m] (calibrated)", low=0.0, high=0.2)
     defender_near_x: float = setting(
         1.0, "Defender's home region starts this far from the centre line, towards its goal [m]", low=0.0, high=1.5
     )
@@ -134,15 +134,13 @@ class SimConfig:
         True, "false takes the defender off the field (it stands beyond the carpet and touches nothing): for tests and "
         "baselines only, never in the paper's protocol",
     )
-    clear_speed: float = setting(1.2275, "Mean speed of a defender's clearance [m/s] (calibrated)", low=0.5, high=5.0)
-    clear_side_angle: float = setting(
-        0.8408, "Clearances go this far off straight back, to a random side [rad] (calibrated)", low=0.0, high=1.5708
-    )
-    clear_angle_noise: float = setting(
-        0.4876, "Standard deviation of the clearance direction [rad] (calibrated)", low=0.0, high=3.2
+    clear_angle: float = setting(
+        0.7854, "A defender's clearance (an AIBO kick: kick_speed and its noises) goes this far off straight back, "
+        "towards the nearer touch line [rad] (decided: half-way between away from its goal and to the touch line)",
+        low=0.0, high=1.5708,
     )
     steal_rate: float = setting(
-        2.3133, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
+        2.6771, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
     )
 
 

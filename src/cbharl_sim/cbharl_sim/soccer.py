@@ -96,10 +96,26 @@ Opponents
     leaves no shot at the goal; decided and measured). Both act on
     the ball as they saw it ``opponent_reaction_time`` ago (its position minus
     its velocity times that time): the latency of an AIBO's vision, world model
-    and walk. A defender that reaches a free ball in its region clears it back,
-    ``clear_side_angle`` off straight back to a random side, with
-    ``clear_angle_noise``; a ball held within its reach is taken at
-    ``steal_rate`` and cleared. Any goalie touch ends the trial as ``BLOCK``.
+    and walk. A defender that reaches a free ball in its region clears it; a
+    ball held within its reach is taken at ``steal_rate`` and cleared. Any
+    goalie touch ends the trial as ``BLOCK``.
+
+    The clearance (rules v5) is an AIBO kick, the attackers' kick model with
+    its ERS-7 figures (``kick_speed``, ``kick_speed_noise``,
+    ``kick_angle_noise``), aimed as a defender clears: away from its goal and
+    towards the nearer touch line, ``clear_angle`` (45 degrees) off straight
+    back; a ball exactly on the field's axis goes to a random side. Why: the
+    defender is an AIBO like the attackers, and a defender under pressure
+    plays the ball wide and up the field, never across its own goal; the
+    bisector of "away from the goal" and "to the touch line" is that
+    clearance with no further parameter. The paper's section 6 explains
+    CBR's fewer balls out by "the defender had less opportunities to take the
+    ball and kick it out of the field": taking the ball usually means kicking
+    it out. (Rules v2-v4 pushed the ball back into play at a calibrated
+    1.23 m/s, about 1.5 m of roll, so a bounce off the defender helped the
+    attackers.) The rules count each trial's clearances and defender touches
+    (``FieldArrays.clearances``, ``defender_touches``, ``cleared_last``) for
+    ``tools/diagnose.py defender``.
     ``defender_on_field = false`` (tests and baselines only) parks the defender
     beyond the carpet (``DEFENDER_OFF_FIELD``), where it touches nothing.
 
@@ -177,6 +193,9 @@ Version history
         a holder within reach of its aim point (in the goal mouth) kicks along
         its heading (it used to turn back and forth around the point until the
         time limit); calibration 3.
+    v5: the defender's clearance is an AIBO kick away from its goal towards the
+        nearer touch line (``clear_speed``, ``clear_side_angle`` and
+        ``clear_angle_noise`` are gone); calibration 4.
 """
 
 from __future__ import annotations

@@ -360,10 +360,14 @@ def advance(p, b, reward):
         if stolen and action[i, h] != NONE:
             end[h] = True
         if clear:
-            # Straight back would hit the robot in front of the defender: it sweeps to a random side.
-            sweep = 1.0 if u[U_CLEAR_SIDE] < 0.5 else -1.0
-            direction = (math.pi if d > 0 else 0.0) + sweep * p.clear_side_angle + p.clear_angle_noise * z[N_CLEAR_ANGLE]
-            speed = p.clear_speed * max(0.1, 1 + 0.2 * z[N_CLEAR_SPEED])
+            # An AIBO kick (the attackers' kick model), aimed as a defender clears: away from its goal, towards
+            # the nearer touch line (a ball on the axis: a random side), clear_angle off straight back.
+            if by0 != 0.0:
+                side = 1.0 if by0 > 0 else -1.0
+            else:
+                side = (1.0 if u[U_CLEAR_SIDE] < 0.5 else -1.0) * d  # mirrored with the field
+            direction = (math.pi if d > 0 else 0.0) - d * side * p.clear_angle + p.kick_angle_noise * z[N_CLEAR_ANGLE]
+            speed = p.kick_speed * max(0.1, 1 + p.kick_speed_noise * z[N_CLEAR_SPEED])
             vx, vy = speed * math.cos(direction), speed * math.sin(direction)
             clearances[i] += 1
             defender_touches[i] += 1

@@ -25,10 +25,10 @@
     dodge_distance: 0.5  # Distance one DODGE_LEFT/RIGHT covers [m]; a number >= 0.1 and <= 2
     dodge_angle: 0.7854  # Angle of a dodge off the line to the goal [rad]; a number >= 0.2 and <= 1.5708
     blocked_after: 2.0  # A dribble or dodge fails as blocked if after this time it made < 25% of its expected progress [s]; a number >= 0.5 and <= 10
-    dribble_loss_rate: 0.1067  # Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt) (calibrated); a number >= 0 and <= 5
+    dribble_loss_rate: 0.0211  # Rate at which a dribbling robot loses the ball [1/s] (probability per tick = rate * dt) (calibrated); a number >= 0 and <= 5
     grab_reach: 0.05  # Gap between robot and ball at which a grab is tried [m]; a number >= 0 and <= 0.2
-    grab_success: 0.916  # Probability that a grab takes the ball (calibrated); a number >= 0 and <= 1
-    receive_probability: 0.8832  # Probability that an attacker traps a rolling ball that reaches it (calibrated); a number >= 0 and <= 1
+    grab_success: 0.939  # Probability that a grab takes the ball (calibrated); a number >= 0 and <= 1
+    receive_probability: 0.4673  # Probability that an attacker traps a rolling ball that reaches it (calibrated); a number >= 0 and <= 1
     receive_max_speed: 1.6  # Fastest ball an attacker can trap [m/s]; a number >= 0 and <= 5
     loose_ball_speed: 0.4  # Speed of a ball that gets away: a failed grab, a dribble loss, a miskick [m/s]; a number >= 0 and <= 2
     kick_speed: 1.47  # Mean initial speed of KICK_TO_GOAL [m/s]: an ERS-7 power kick rolls 2.15 m on average (Hausknecht 2009), which with ball_friction 0.5 m/s^2 is sqrt(2 * 0.5 * 2.15); a number >= 0.5 and <= 5
@@ -36,7 +36,7 @@
     kick_speed_noise: 0.17  # Relative standard deviation of kick and pass speed: an ERS-7 power kick's distance varies by 34 % (SD 0.74 of 2.15 m, Hausknecht 2009), and distance goes with speed squared; a number >= 0 and <= 1
     kick_angle_noise: 0.17  # Standard deviation of the kick direction [rad]: an ERS-7 power kick lands 0.345 m SD to the side at 2 m, atan(0.345 / 2) (Hausknecht 2009); a number >= 0 and <= 1
     pass_angle_noise: 0.12  # Standard deviation of the pass direction [rad]; a number >= 0 and <= 1
-    miskick_probability: 0.1751  # Probability that a kick or pass fails and the ball dribbles off sideways (calibrated); a number >= 0 and <= 1
+    miskick_probability: 0.0614  # Probability that a kick or pass fails and the ball dribbles off sideways (calibrated); a number >= 0 and <= 1
     aim_tolerance: 0.15  # Heading error at which a turn to aim ends and the kick starts [rad]; a number >= 0.01 and <= 0.5
     kick_recovery: 0.4  # Time a kick or pass takes after the ball leaves [s]; a number >= 0.05 and <= 2
     wait_duration: 1.0  # Duration of WAIT [s]; a number >= 0.1 and <= 5
@@ -47,19 +47,17 @@
     support_lateral: 0.9  # SUPPORT spot: this far to the side of the ball [m]; a number >= 0.2 and <= 2
     ball_friction: 0.5  # Deceleration of a rolling ball [m/s^2]; a number >= 0.05 and <= 5
     ball_restitution: 0.3  # Fraction of normal speed a ball keeps bouncing off a robot; a number >= 0 and <= 1
-    defender_speed: 0.2351  # Defender's walking speed [m/s] (calibrated); a number >= 0.05 and <= 0.5
-    goalie_speed: 0.153  # Goalie's walking speed [m/s] (calibrated); a number >= 0.05 and <= 0.5
-    goalie_depth: 0.4095  # While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated); a number >= 0.12 and <= 0.65
-    goalie_tracking: 0.108  # How far the goalie follows the ball sideways while the ball is outside its area: 1 stands on the line from the ball to the goal's centre, 0 stays in front of the goal's centre, facing the ball (calibrated); a number >= 0 and <= 1
-    opponent_reaction_time: 0.5804  # Opponents act on the ball as it was this long ago (vision and walking latency) [s] (calibrated); a number >= 0 and <= 1
-    opponent_reach: 0.0342  # Gap at which an opponent touches the ball [m] (calibrated); a number >= 0 and <= 0.2
+    defender_speed: 0.2594  # Defender's walking speed [m/s] (calibrated); a number >= 0.05 and <= 0.5
+    goalie_speed: 0.2017  # Goalie's walking speed [m/s] (calibrated); a number >= 0.05 and <= 0.5
+    goalie_depth: 0.4494  # While the ball is outside its area the goalie guards this far in front of its goal line [m] (calibrated); a number >= 0.12 and <= 0.65
+    goalie_tracking: 0.3412  # How far the goalie follows the ball sideways while the ball is outside its area: 1 stands on the line from the ball to the goal's centre, 0 stays in front of the goal's centre, facing the ball (calibrated); a number >= 0 and <= 1
+    opponent_reaction_time: 0.7008  # Opponents act on the ball as it was this long ago (vision and walking latency) [s] (calibrated); a number >= 0 and <= 1
+    opponent_reach: 0.0  # Gap at which an opponent touches the ball [m] (calibrated); a number >= 0 and <= 0.2
     defender_near_x: 1.0  # Defender's home region starts this far from the centre line, towards its goal [m]; a number >= 0 and <= 1.5
     defender_far_x: 1.75  # Defender's home region ends this far from the centre line [m] (< penalty area - 2 robot radii); a number >= 0.8 and <= 1.8
     defender_half_width: 0.9  # Half width of the defender's home region [m]; a number >= 0.3 and <= 1.8
     defender_on_field: true  # false takes the defender off the field (it stands beyond the carpet and touches nothing): for tests and baselines only, never in the paper's protocol; true or false
-    clear_speed: 1.2275  # Mean speed of a defender's clearance [m/s] (calibrated); a number >= 0.5 and <= 5
-    clear_side_angle: 0.8408  # Clearances go this far off straight back, to a random side [rad] (calibrated); a number >= 0 and <= 1.5708
-    clear_angle_noise: 0.4876  # Standard deviation of the clearance direction [rad] (calibrated); a number >= 0 and <= 3.2
-    steal_rate: 2.3133  # Rate at which the defender takes a ball held within its reach [1/s] (calibrated); a number >= 0 and <= 50
+    clear_angle: 0.7854  # A defender's clearance (an AIBO kick: kick_speed and its noises) goes this far off straight back, towards the nearer touch line [rad] (decided: half-way between away from its goal and to the touch line); a number >= 0 and <= 1.5708
+    steal_rate: 2.6771  # Rate at which the defender takes a ball held within its reach [1/s] (calibrated); a number >= 0 and <= 50
     # --- NodeSettings ---
     executor: "single"  # The rclpy executor that spins the node: single: SingleThreadedExecutor; events: rclpy.experimental.EventsExecutor (C++ event queue), spun in timed spin_once calls; one of 'single', 'events'
