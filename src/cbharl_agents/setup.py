@@ -24,6 +24,7 @@ setup(
             "learner = cbharl_agents.ros.learner_node:main",
             "cbharl-launch = cbharl_agents.ros.launch:main",
             "cbharl-experiment = cbharl_agents.experiment_cli:main",
+            "cbharl-sweep = cbharl_agents.sweep:main",
         ],
     },
 )

@@ -1,6 +1,6 @@
-"""``cbharl-sweep``: a grid of experiments on a Dask cluster, one task per (cell, session).
+"""``cbharl-sweep``: a grid of experiments on a Dask cluster, one task per job of a cell.
 
-    python -m cbharl_agents.sweep SWEEP.yaml [--scheduler tcp://HOST:8786] [--workers N]
+    cbharl-sweep SWEEP.yaml [--scheduler tcp://HOST:8786] [--workers N]
                                              [--results-dir DIR] [--no-progress]
 
 The sweep file (YAML; every key and value is checked, a mistake stops the
@@ -27,18 +27,21 @@ retrieval finds a case, so H = 0 at every decision), which every cell runs as ``
 Engine: Dask ``distributed``. Without ``--scheduler`` the sweep starts a
 ``LocalCluster`` of ``--workers`` processes bound to 127.0.0.1; with one it
 submits to that cluster, whose workers must run this project's environment
-(``tools/wsrun dask worker tcp://HOST:8786``). Each task is one session of one
-cell: the engine's jobs for that session (:func:`cbharl_agents.experiment.plan_jobs`'
-kinds: the CB-HAQL batches, Q-learning and HAQL, the baselines), each run by the
-engine's own job runner on the session's streams ``SeedSequence([seed, session,
-stream])``. A field's results do not depend on the batch it runs in, so a cell's
+(``tools/wsrun dask worker tcp://HOST:8786``). Each task is one of a cell's
+jobs as :func:`cbharl_agents.experiment.plan_jobs` makes them (a batch of
+sessions: the CB-HAQL batch of each case base, Q-learning and HAQL, the
+baselines; :func:`plan_width` says for how many workers a cell is planned), run
+by the engine's own job runner on the sessions' streams ``SeedSequence([seed,
+session, stream])``, so a task keeps the engine's batching (one case-tracker
+call per tick for all of a batch's sessions) and a worker pays its start-up
+once. A field's results do not depend on the batch it runs in, so a cell's
 numbers are bit for bit those of :func:`~cbharl_agents.experiment.run_experiment`
 (``cbharl-experiment``) with the same settings, whatever the cluster (tested).
 Tasks get ``retries`` (Dask re-runs a task whose worker failed or was lost); a
 task that ran more than once is reported.
 
 Files, each written atomically; a cell's files are written as soon as its last
-session is in, its ``experiment.json`` last, so an interrupted sweep run again
+job is in, its ``experiment.json`` last, so an interrupted sweep run again
 resumes with the cells that lack it:
 
 ``sweep-<name>/cells/<cell>/``
@@ -223,26 +226,21 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
 
 
 # --------------------------------------------------------------------------- tasks
-def session_jobs(config: ex.ExperimentConfig, session: int) -> list[ex.Job]:
-    """The engine's jobs restricted to one session (the same kinds as :func:`~cbharl_agents.experiment.plan_jobs`)."""
-    algorithms = config.algorithm_list()
-    jobs = [ex.Job((name,), (session,)) for name in ex.CASE_LEARNING if name in algorithms]
-    rest = tuple(a for a in algorithms if a not in ex.CASE_LEARNING)
-    if rest:
-        jobs.append(ex.Job(rest, (session,)))
-    trials = ex.baseline_trials_per_session(config.cbr_trials, config.sessions)[session]
-    if trials:
-        jobs.append(ex.Job(ex.BASELINES, (session,), (trials,)))
-    return jobs
+def plan_width(cells: int, workers: int) -> int:
+    """The ``workers`` that each of ``cells`` cells is planned for (:func:`~cbharl_agents.experiment.plan_jobs`) on a
+    cluster of ``workers``.
+
+    With two cells or more per worker the cells alone keep the workers busy, so a cell is planned as for one
+    process (1: each case base's CB-HAQL sessions in one batch, Q-learning and HAQL in one, the baselines), which
+    makes the fewest case-tracker calls and Python stops; with fewer cells, as for the whole cluster.
+    """
+    return 1 if cells >= 2 * workers else workers
 
 
-def run_cell_session(cell: Cell, session: int) -> dict:
-    """One task: every job of ``cell`` on ``session``'s field (in a Dask worker, or in process)."""
-    results = [
-        ex.run_task(ex.Task(job, cell.config, SimConfig(), cell.learner_config, cell.retrieval_config))
-        for job in session_jobs(cell.config, session)
-    ]
-    return {"session": session, "results": results, "pid": os.getpid(), "host": os.uname().nodename}
+def run_cell_job(cell: Cell, job: ex.Job) -> dict:
+    """One task: one of ``cell``'s jobs, by the engine's job runner (in a Dask worker, or in process)."""
+    task = ex.Task(job, cell.config, SimConfig(), cell.learner_config, cell.retrieval_config)
+    return ex.run_task(task) | {"host": os.uname().nodename}
 
 
 # --------------------------------------------------------------------------- output
@@ -253,16 +251,16 @@ def final_goal(raw: dict, config: ex.ExperimentConfig, algorithm: str) -> float:
 
 
 def write_cell(cell: Cell, tasks: list[dict], out_dir: pathlib.Path, seconds: float, workers: int) -> None:
-    """Merge a cell's tasks and write the experiment's files for it (``experiment.json`` last), as
+    """Merge a cell's tasks (its jobs' results) and write the experiment's files for it (``experiment.json`` last), as
     :func:`~cbharl_agents.experiment.run_experiment` does, with the cell's values and tasks."""
     config = cell.config
-    tasks = sorted(tasks, key=lambda t: t["session"])
+    tasks = sorted(tasks, key=lambda t: t["order"])  # the plan's order, whatever order they finished in
     (out_dir / "experiment.json").unlink(missing_ok=True)
-    raw = ex.merge_results(config, [r for t in tasks for r in t["results"]], seconds)
+    raw = ex.merge_results(config, tasks, seconds)
     extra = {
         "cell": cell.name, "values": dict(cell.values),
-        "tasks": [{"session": t["session"], "host": t["host"], "pid": t["pid"], "attempts": t.get("attempts", 1),
-                   "seconds": sum(r["seconds"] for r in t["results"])} for t in tasks],
+        "tasks": [{"algorithms": t["job"]["algorithms"], "sessions": t["job"]["sessions"], "host": t["host"], "pid": t["pid"],
+                   "attempts": t["attempts"], "seconds": t["seconds"]} for t in tasks],
         "final_goal": {a: final_goal(raw, config, a) for a in config.algorithm_list()},
     }  # fmt: skip
     ex.finish_run(config, raw, cell.name, out_dir, workers, time.perf_counter() - seconds, SimConfig(), cell.learner_config,
@@ -340,50 +338,76 @@ def run_sweep(
     progress: bool = True,
     log=print,
 ) -> dict:
-    """Run the cells whose ``experiment.json`` is missing, then write ``sweep.csv``, the heat map and ``sweep.json``."""
+    """Run the cells whose ``experiment.json`` is missing, then write ``sweep.csv``, the heat map and ``sweep.json``.
+
+    The result: ``out_dir``, the sweep.csv ``rows``, the cells that ``ran`` now, the ``retried`` tasks' keys and
+    the wall ``seconds``.
+    """
+    return run_sweeps([sweep], results_dir, scheduler, workers, progress, log)[0]
+
+
+def run_sweeps(
+    sweeps: Sequence[Sweep],
+    results_dir: str | os.PathLike = "results",
+    scheduler: str | None = None,
+    workers: int = 2,
+    progress: bool = True,
+    log=print,
+) -> list[dict]:
+    """:func:`run_sweep` for several sweeps on one cluster (their names distinct); one result per sweep.
+
+    Every job of every cell left to run is submitted at once, sweep after sweep, cell after cell, a cell's jobs in
+    its plan's order (largest first), and Dask starts them in that order, so the cells finish one after another and
+    are written here while the workers go on with the next ones.
+    """
     from distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
 
+    names = [s.name for s in sweeps]
+    if len(set(names)) != len(names):
+        raise SweepError(f"sweep names = {names!r} are not allowed: expected distinct names (each its own directory)")
     start = time.perf_counter()
-    out_dir = pathlib.Path(results_dir) / f"sweep-{sweep.name}"
-    cell_dir = {cell.index: out_dir / "cells" / cell.name for cell in sweep.cells}
-    todo = [cell for cell in sweep.cells if not (cell_dir[cell.index] / "experiment.json").exists()]
-    if len(todo) < len(sweep.cells):
-        log(f"cbharl-sweep: {len(sweep.cells) - len(todo)} of {len(sweep.cells)} cells already done in {out_dir}; running the "
-            f"{len(todo)} left")  # fmt: skip
+    out_dirs = [pathlib.Path(results_dir) / f"sweep-{s.name}" for s in sweeps]
+    cell_dir = {(k, cell.index): out_dirs[k] / "cells" / cell.name for k, s in enumerate(sweeps) for cell in s.cells}
+    todo = [(k, cell) for k, s in enumerate(sweeps) for cell in s.cells if not (cell_dir[k, cell.index] / "experiment.json").exists()]
+    for k, s in enumerate(sweeps):
+        left = sum(1 for j, _ in todo if j == k)
+        if left < len(s.cells):
+            log(f"cbharl-sweep: {len(s.cells) - left} of {len(s.cells)} cells already done in {out_dirs[k]}; running the {left} left")
     cluster = None
     if todo and scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                                dashboard_address=None, silence_logs=logging.ERROR)  # fmt: skip
     client = Client(cluster if cluster is not None else scheduler) if todo else None
-    retried = []
+    retried: list[list[str]] = [[] for _ in sweeps]
     try:
         if client is not None:
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
-            log(f"cbharl-sweep: {len(todo)} cells x sessions on {client.scheduler.address} ({n_workers} workers)")
-            futures = {}
+            width = plan_width(len(todo), max(1, n_workers))
             run_id = f"{os.getpid()}.{time.time_ns()}"  # keys of this run only: a scheduler keeps the story of earlier ones
-            for cell in todo:
-                for session in range(cell.config.sessions):
-                    future = client.submit(run_cell_session, cell, session, key=f"{sweep.name}-{cell.name}-s{session}-{run_id}",
+            futures, pending, done = {}, {}, {}
+            for k, cell in todo:
+                jobs = ex.plan_jobs(cell.config, width)
+                for order, job in enumerate(jobs):
+                    future = client.submit(run_cell_job, cell, job, key=f"{sweeps[k].name}-{cell.name}-job{order}-{run_id}",
                                            retries=RETRIES, pure=False)  # fmt: skip
-                    futures[future] = cell
-            pending = {cell.index: cell.config.sessions for cell in todo}
-            done: dict[int, list] = {cell.index: [] for cell in todo}
+                    futures[future] = (k, cell, order)
+                pending[k, cell.index], done[k, cell.index] = len(jobs), []
+            log(f"cbharl-sweep: {len(todo)} cells, {len(futures)} tasks (a cell's jobs as for {width} worker(s)) on "
+                f"{client.scheduler.address} ({n_workers} workers)")  # fmt: skip
             bar = tqdm(total=len(futures), desc="cbharl-sweep", unit="task", disable=not progress, file=sys.stderr)
             for future in as_completed(futures):
-                cell = futures[future]
-                task = future.result()
-                task["attempts"] = _attempts(client, future.key)
+                k, cell, order = futures.pop(future)
+                task = future.result() | {"order": order, "attempts": _attempts(client, future.key)}
                 if task["attempts"] > 1:
-                    retried.append(future.key)
+                    retried[k].append(future.key)
                     bar.write(f"cbharl-sweep: task {future.key} ran {task['attempts']} times "
                               f"(a worker failed or was lost; Dask re-ran it)", file=sys.stderr)  # fmt: skip
-                done[cell.index].append(task)
-                pending[cell.index] -= 1
+                done[k, cell.index].append(task)
+                pending[k, cell.index] -= 1
                 bar.update(1)
-                if pending[cell.index] == 0:
-                    write_cell(cell, done.pop(cell.index), cell_dir[cell.index], time.perf_counter() - start, n_workers)
+                if pending[k, cell.index] == 0:
+                    write_cell(cell, done.pop((k, cell.index)), cell_dir[k, cell.index], time.perf_counter() - start, n_workers)
             bar.close()
     finally:
         if client is not None:
@@ -391,18 +415,20 @@ def run_sweep(
         if cluster is not None:
             cluster.close()
 
-    rows = []
-    for cell in sweep.cells:
-        rows.append(cell_row(cell, json.loads((cell_dir[cell.index] / "experiment.json").read_text())))
-    atomic_write(out_dir / "sweep.csv", sweep_csv(rows).encode())
-    atomic_write(out_dir / "heatmap.png", heatmap_png(sweep, rows))
+    results = []
     seconds = time.perf_counter() - start
-    record = {"name": sweep.name, "sweep_file": sweep.source, "cells": [c.name for c in sweep.cells], "ran": [c.name for c in todo],
-              "retried_tasks": retried, "scheduler": scheduler or "LocalCluster on 127.0.0.1", "git_commit": git_commit(),
-              "wall_seconds": seconds}  # fmt: skip
-    atomic_write(out_dir / "sweep.json", (json.dumps(ex.jsonable(record), indent=2) + "\n").encode())
-    log(f"cbharl-sweep: {len(sweep.cells)} cells ({len(todo)} run now) in {seconds:.1f} s; files in {out_dir}")
-    return {"out_dir": out_dir, "rows": rows, "ran": [c.name for c in todo], "retried": retried, "seconds": seconds}
+    for k, sweep in enumerate(sweeps):
+        rows = [cell_row(cell, json.loads((cell_dir[k, cell.index] / "experiment.json").read_text())) for cell in sweep.cells]
+        atomic_write(out_dirs[k] / "sweep.csv", sweep_csv(rows).encode())
+        atomic_write(out_dirs[k] / "heatmap.png", heatmap_png(sweep, rows))
+        ran = [c.name for j, c in todo if j == k]
+        record = {"name": sweep.name, "sweep_file": sweep.source, "cells": [c.name for c in sweep.cells], "ran": ran,
+                  "retried_tasks": retried[k], "scheduler": scheduler or "LocalCluster on 127.0.0.1", "git_commit": git_commit(),
+                  "wall_seconds": seconds}  # fmt: skip
+        atomic_write(out_dirs[k] / "sweep.json", (json.dumps(ex.jsonable(record), indent=2) + "\n").encode())
+        log(f"cbharl-sweep: {sweep.name}: {len(sweep.cells)} cells ({len(ran)} run now) in {seconds:.1f} s; files in {out_dirs[k]}")
+        results.append({"out_dir": out_dirs[k], "rows": rows, "ran": ran, "retried": retried[k], "seconds": seconds})
+    return results
 
 
 def main(argv: Sequence[str] | None = None) -> int:
