@@ -39,7 +39,7 @@ GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/ma
 	$(wildcard src/cbharl_agents/cbharl_agents/experiment*.py src/cbharl_agents/cbharl_agents/experiment/*.py) \
 	$(wildcard docs/*.md)
 
-.PHONY: all setup build test test-unit test-graph run clean bench-sim experiment ablations soak
+.PHONY: all setup build test test-unit test-graph run clean bench-sim experiment ablations sensitivity soak
 
 all: setup
 
@@ -126,6 +126,12 @@ experiment: setup
 # decision; exploration as P(random) or as equation 2's exploitation threshold): results/ablations/.
 ablations: setup
 	$(WSRUN) $(PY) -m cbharl_agents.ablations
+
+# The learning-rate question on the sweep path (a LocalCluster, one worker per CPU): alpha x H, every
+# learner, the paper's protocol per cell; and the paper's 10,000-trial run at alpha 0.9 and 0.1:
+# results/sensitivity/ (see docs/learners-and-experiment.md). Prints its wall time.
+sensitivity: setup
+	$(WSRUN) $(PY) -m cbharl_agents.sensitivity
 
 # Keeps .venv (slow to remake); `rm -rf .venv` drops it too.
 clean:

@@ -8,14 +8,13 @@ import json
 import os
 import pathlib
 import signal
-import subprocess
-import sys
 import threading
 import time
 
 import numpy as np
 import pytest
 
+import dask_cluster
 from cbharl_agents import experiment, sweep
 
 pytestmark = [pytest.mark.unit, pytest.mark.timeout(180)]  # a generous deadline on a busy machine
@@ -34,48 +33,13 @@ grid:
   learner.xi: [0.5, 2.0]
   retrieval.cost_threshold: [1.5]
 """
-DASK = [sys.executable, "-m", "distributed.cli.dask_{}"]
-
-
-def _wait_for(condition, what: str, deadline: float = 90.0):
-    end = time.monotonic() + deadline
-    while time.monotonic() < end:
-        value = condition()
-        if value:
-            return value
-        time.sleep(0.2)
-    raise AssertionError(f"timed out after {deadline:.0f} s waiting for {what}")
 
 
 @pytest.fixture
-def loopback_cluster(tmp_path):
+def loopback_cluster():
     """``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1, started and stopped here."""
-    scheduler_file = tmp_path / "scheduler.json"
-    common = dict(env=os.environ.copy(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-    processes = [subprocess.Popen([*DASK[:-1], DASK[-1].format("scheduler"), "--host", "127.0.0.1", "--port", "0",
-                                   "--no-dashboard", "--scheduler-file", str(scheduler_file)], **common)]  # fmt: skip
-    try:
-        address = _wait_for(lambda: scheduler_file.exists() and json.loads(scheduler_file.read_text() or "{}").get("address"),
-                            "the scheduler file")  # fmt: skip
-        assert address.startswith("tcp://127.0.0.1:")
-        for _ in range(2):
-            processes.append(subprocess.Popen([*DASK[:-1], DASK[-1].format("worker"), address, "--host", "127.0.0.1",
-                                               "--nthreads", "1", "--no-dashboard"], **common))  # fmt: skip
-        from distributed import Client
-
-        with Client(address) as client:
-            client.wait_for_workers(2, timeout=90)
+    with dask_cluster.loopback_cluster(2, deadline=90) as address:
         yield address
-    finally:
-        for process in processes:
-            if process.poll() is None:
-                os.killpg(process.pid, signal.SIGTERM)
-        for process in processes:
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                os.killpg(process.pid, signal.SIGKILL)
-                process.wait()
 
 
 def _kill_a_busy_worker(address: str, killed: list, stop: threading.Event) -> None:

@@ -40,9 +40,11 @@ numbers are bit for bit those of :func:`~cbharl_agents.experiment.run_experiment
 Tasks get ``retries`` (Dask re-runs a task whose worker failed or was lost); a
 task that ran more than once is reported.
 
-Files, each written atomically; a cell's files are written as soon as its last
-job is in, its ``experiment.json`` last, so an interrupted sweep run again
-resumes with the cells that lack it:
+Files, each written atomically. When a cell's last job is in, a task on a
+worker makes its files from the jobs' results (:func:`cell_files`: the
+statistics and figures scale with the cluster) and the sweep writes them,
+``experiment.json`` last, so an interrupted sweep run again resumes with the
+cells that lack it:
 
 ``sweep-<name>/cells/<cell>/``
     the experiment's files (``outcomes.npz``, figures, ``table4.md``/``.csv``,
@@ -79,6 +81,7 @@ import logging
 import os
 import pathlib
 import sys
+import tempfile
 import time
 from typing import Any, Sequence
 
@@ -252,7 +255,8 @@ def final_goal(raw: dict, config: ex.ExperimentConfig, algorithm: str) -> float:
 
 def write_cell(cell: Cell, tasks: list[dict], out_dir: pathlib.Path, seconds: float, workers: int) -> None:
     """Merge a cell's tasks (its jobs' results) and write the experiment's files for it (``experiment.json`` last), as
-    :func:`~cbharl_agents.experiment.run_experiment` does, with the cell's values and tasks."""
+    :func:`~cbharl_agents.experiment.run_experiment` does, with the cell's values and tasks; ``seconds``: the sweep's
+    time so far."""
     config = cell.config
     tasks = sorted(tasks, key=lambda t: t["order"])  # the plan's order, whatever order they finished in
     (out_dir / "experiment.json").unlink(missing_ok=True)
@@ -265,6 +269,21 @@ def write_cell(cell: Cell, tasks: list[dict], out_dir: pathlib.Path, seconds: fl
     }  # fmt: skip
     ex.finish_run(config, raw, cell.name, out_dir, workers, time.perf_counter() - seconds, SimConfig(), cell.learner_config,
                   cell.retrieval_config, extra)  # fmt: skip
+
+
+def cell_files(cell: Cell, out_dir: str, seconds: float, workers: int, attempts: list[int], *results: dict) -> dict[str, bytes]:
+    """A task: :func:`write_cell` of the jobs' ``results`` (in plan order, each run ``attempts[k]`` times) into a
+    temporary directory of the worker; the files' bytes, for the client to write into ``out_dir``.
+
+    The statistics and figures are most of a small cell's cost; made by a worker, they scale with the cluster, and
+    nothing needs a filesystem shared with the client.
+    """
+    tasks = [r | {"order": k, "attempts": n} for k, (r, n) in enumerate(zip(results, attempts))]
+    with tempfile.TemporaryDirectory(prefix="cbharl-sweep-cell-") as directory:
+        write_cell(cell, tasks, pathlib.Path(directory), seconds, workers)
+        files = {path.name: path.read_bytes() for path in pathlib.Path(directory).iterdir()}
+    files["summary.txt"] = files["summary.txt"].replace(directory.encode(), out_dir.encode())  # "files in <out_dir>"
+    return files
 
 
 def cell_row(cell: Cell, metadata: dict) -> dict:
@@ -357,8 +376,9 @@ def run_sweeps(
     """:func:`run_sweep` for several sweeps on one cluster (their names distinct); one result per sweep.
 
     Every job of every cell left to run is submitted at once, sweep after sweep, cell after cell, a cell's jobs in
-    its plan's order (largest first), and Dask starts them in that order, so the cells finish one after another and
-    are written here while the workers go on with the next ones.
+    its plan's order (largest first), and Dask starts them in that order. When a cell's jobs are in, its files task
+    (:func:`cell_files`) goes before the jobs still waiting, so the cells finish one after another and are written
+    here while the workers go on with the next ones.
     """
     from distributed import Client, LocalCluster, as_completed
     from tqdm import tqdm
@@ -385,30 +405,51 @@ def run_sweeps(
             n_workers = len(client.scheduler_info(n_workers=-1)["workers"])
             width = plan_width(len(todo), max(1, n_workers))
             run_id = f"{os.getpid()}.{time.time_ns()}"  # keys of this run only: a scheduler keeps the story of earlier ones
-            futures, pending, done = {}, {}, {}
+            what, jobs_of = {}, {}
             for k, cell in todo:
                 jobs = ex.plan_jobs(cell.config, width)
+                jobs_of[k, cell.index] = [None] * len(jobs)
                 for order, job in enumerate(jobs):
                     future = client.submit(run_cell_job, cell, job, key=f"{sweeps[k].name}-{cell.name}-job{order}-{run_id}",
                                            retries=RETRIES, pure=False)  # fmt: skip
-                    futures[future] = (k, cell, order)
-                pending[k, cell.index], done[k, cell.index] = len(jobs), []
-            log(f"cbharl-sweep: {len(todo)} cells, {len(futures)} tasks (a cell's jobs as for {width} worker(s)) on "
-                f"{client.scheduler.address} ({n_workers} workers)")  # fmt: skip
-            bar = tqdm(total=len(futures), desc="cbharl-sweep", unit="task", disable=not progress, file=sys.stderr)
-            for future in as_completed(futures):
-                k, cell, order = futures.pop(future)
-                task = future.result() | {"order": order, "attempts": _attempts(client, future.key)}
-                if task["attempts"] > 1:
+                    what[future] = (k, cell, order)
+            keys = [(k, future.key) for future, (k, _, _) in what.items()]
+            log(f"cbharl-sweep: {len(todo)} cells, {len(what)} job tasks (a cell's jobs as for {width} worker(s)) and "
+                f"{len(todo)} file tasks on {client.scheduler.address} ({n_workers} workers)")  # fmt: skip
+            bar = tqdm(total=len(what) + len(todo), desc="cbharl-sweep", unit="task", disable=not progress, file=sys.stderr)
+            finished = as_completed(list(what))
+            for future in finished:
+                k, cell, order = what.pop(future)
+                attempts = _attempts(client, future.key)
+                if future.status == "error":
+                    future.result()  # raises the task's error
+                if attempts > 1:
                     retried[k].append(future.key)
-                    bar.write(f"cbharl-sweep: task {future.key} ran {task['attempts']} times "
+                    bar.write(f"cbharl-sweep: task {future.key} ran {attempts} times "
                               f"(a worker failed or was lost; Dask re-ran it)", file=sys.stderr)  # fmt: skip
-                done[k, cell.index].append(task)
-                pending[k, cell.index] -= 1
                 bar.update(1)
-                if pending[k, cell.index] == 0:
-                    write_cell(cell, done.pop((k, cell.index)), cell_dir[k, cell.index], time.perf_counter() - start, n_workers)
+                if order is None:  # a cell's files: written here, experiment.json last (it marks the cell done)
+                    files = future.result()
+                    for name in sorted(files, key=lambda n: n == "experiment.json"):
+                        atomic_write(cell_dir[k, cell.index] / name, files[name])
+                    continue
+                jobs = jobs_of[k, cell.index]
+                jobs[order] = (future, attempts)
+                if all(jobs):  # the cell's files made by a worker, from its jobs' results where they are
+                    del jobs_of[k, cell.index]
+                    (cell_dir[k, cell.index] / "experiment.json").unlink(missing_ok=True)
+                    files = client.submit(cell_files, cell, str(cell_dir[k, cell.index]), time.perf_counter() - start, n_workers,
+                                          [n for _, n in jobs], *(f for f, _ in jobs), key=f"{sweeps[k].name}-{cell.name}-files-{run_id}",
+                                          retries=RETRIES, pure=False, priority=1)  # fmt: skip
+                    what[files] = (k, cell, None)
+                    keys.append((k, files.key))
+                    finished.add(files)
             bar.close()
+            # A finished job whose result was on a lost worker is run again for its cell's files: report it too.
+            for k, key in keys:
+                if key not in retried[k] and (attempts := _attempts(client, key)) > 1:
+                    retried[k].append(key)
+                    log(f"cbharl-sweep: task {key} ran {attempts} times (its result was on a lost worker; Dask re-ran it)")
     finally:
         if client is not None:
             client.close()
