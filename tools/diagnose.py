@@ -20,10 +20,17 @@ the ball's last touch) and the share of the team's goals scored after the defend
 the ball in that trial (a clearance or a deflection), from the rules' own counters
 (``FieldArrays.clearances``, ``cleared_last``, ``defender_touches``).
 
+``suggestions``: how much of a heuristic learner's play its heuristic covers. Trains one
+algorithm's tables in-process as ``kick-values`` does, then plays them in reading B and counts,
+over the decisions, those where the heuristic suggested an action (a case's, or the rule's), with
+and without the ball, and how often the suggestion was played (exploration takes the rest). The
+CBR-alone team plays its scripted default (the rule's play) where CB-HAQL plays its Q-table.
+
 Usage:
   tools/wsrun .venv/bin/python tools/diagnose.py kick-values --algorithm q [--sessions 10] [--trials 1000]
   tools/wsrun .venv/bin/python tools/diagnose.py rule-range [--distances 0.9 1.5 2.1]
   tools/wsrun .venv/bin/python tools/diagnose.py defender [--teams cbr rule random] [--trials 500]
+  tools/wsrun .venv/bin/python tools/diagnose.py suggestions --algorithm cbhaql [--sessions 10] [--trials 1000]
 """
 
 from __future__ import annotations
@@ -100,6 +107,37 @@ def kick_values(args: argparse.Namespace) -> None:
               f"{100 * v[:, 3].mean():.1f} %; mean Q: kick {v[:, 1].mean():+.1f}, best other {v[:, 2].mean():+.1f}")
 
 
+class SuggestionCounter:
+    """A heuristic provider that passes on another's suggestions and counts them, with and without the ball."""
+
+    def __init__(self, heuristic) -> None:
+        self.heuristic = heuristic
+        self.counts = collections.Counter()
+
+    def suggest(self, obs, robot: int, fields: np.ndarray) -> np.ndarray:
+        suggested = self.heuristic.suggest(obs, robot, fields)
+        holding = np.asarray(obs.holder)[fields] == robot
+        for kind, where in (("holder", holding), ("other", ~holding)):
+            self.counts[kind + " decisions"] += int(where.sum())
+            self.counts[kind + " suggested"] += int((where & (suggested >= 0)).sum())
+        return suggested
+
+
+def suggestions(args: argparse.Namespace) -> None:
+    sessions = list(range(args.sessions))
+    team = teams.make_team(args.algorithm, args.seed, sessions, retriever=Retriever(load_case_base()))
+    teams.play(SoccerBatch(SimConfig(), args.seed, sessions), team, args.trials)
+    team.learning, team.policy = False, POLICY_EQUATION_4
+    counter = team.heuristic = SuggestionCounter(team.heuristic)
+    outcomes = teams.play(SoccerBatch(SimConfig(), args.seed + 1, sessions), team, args.evaluation)
+    c = counter.counts
+    print(f"{args.algorithm}, {args.sessions} sessions x {args.trials} training trials, reading B over {outcomes.size} "
+          f"trials: {outcome_shares(outcomes)}")  # fmt: skip
+    for kind, label in (("holder", "with the ball"), ("other", "without the ball")):
+        print(f"  decisions {label}: {c[kind + ' decisions']}, a suggestion in "
+              f"{100 * c[kind + ' suggested'] / max(c[kind + ' decisions'], 1):.1f} %")
+
+
 def rule_range(args: argparse.Namespace) -> None:
     config = dataclasses.replace(SimConfig(), defender_on_field=not args.defender_off)
     for distance in args.distances:
@@ -156,8 +194,15 @@ def main(argv: list[str] | None = None) -> int:
     clear.add_argument("--teams", nargs="+", choices=protocol.BASELINES, default=["cbr", "rule", "random"])
     clear.add_argument("--trials", type=int, default=500)
     clear.add_argument("--seed", type=int, default=7)
+    hint = commands.add_parser("suggestions", help="how much of a trained heuristic learner's play its heuristic covers")
+    hint.add_argument("--algorithm", choices=("haql", "cbhaql"), default="cbhaql")
+    hint.add_argument("--sessions", type=int, default=10)
+    hint.add_argument("--trials", type=int, default=1000)
+    hint.add_argument("--evaluation", type=int, default=100)
+    hint.add_argument("--seed", type=int, default=2009)
     args = parser.parse_args(argv)
-    {"kick-values": kick_values, "rule-range": rule_range, "defender": defender}[args.command](args)
+    commands_ = {"kick-values": kick_values, "rule-range": rule_range, "defender": defender, "suggestions": suggestions}
+    commands_[args.command](args)
     return 0
 
 
