@@ -30,9 +30,9 @@ SEED, SESSION = 5, 2
 IDENTITY = dict(algorithm="haql", seed=SEED, session=SESSION, config=LearnerConfig())
 
 
-def played_learner(robot: int = 0, trials: int = 3):
+def played_learner(robot: int = 0, trials: int = 3, config: LearnerConfig = LearnerConfig()):
     """A haql team after a few trials, and robot ``robot``'s learner with a pending decision."""
-    team = teams.make_team("haql", SEED, [SESSION])
+    team = teams.make_team("haql", SEED, [SESSION], learner_config=config)
     batch = SoccerBatch(SimConfig(), SEED, [SESSION])
     teams.play(batch, team, trials)
     batch.reset()
@@ -41,13 +41,15 @@ def played_learner(robot: int = 0, trials: int = 3):
 
 
 def test_round_trip_restores_tables_draws_and_bookkeeping(tmp_path):
-    learner = played_learner()
+    kept = dataclasses.replace(LearnerConfig(), heuristic_update="once")  # so that there are kept H values to restore
+    identity = IDENTITY | {"config": kept}
+    learner = played_learner(config=kept)
     path = tmp_path / "attacker1.ckpt"
-    checkpoint.save(path, learner, trials=3, extra={"answered": [3, 0], "answered_action": 0}, **IDENTITY)
-    loaded = checkpoint.load(path, robot=0, shape=learner.tables.q.shape, **IDENTITY)
+    checkpoint.save(path, learner, trials=3, extra={"answered": [3, 0], "answered_action": 0}, **identity)
+    loaded = checkpoint.load(path, robot=0, shape=learner.tables.q.shape, **identity)
     assert loaded.trials == 3 and loaded.extra == {"answered": [3, 0], "answered_action": 0}
     assert loaded.meta["git_commit"] and loaded.meta["algorithm"] == "haql"
-    fresh = teams.robot_tables(LearnerConfig(), SEED, [SESSION], 0)
+    fresh = teams.robot_tables(kept, SEED, [SESSION], 0)
     other = type(learner)(fresh, 0)
     loaded.restore(other)
     assert np.array_equal(other.tables.q, learner.tables.q)
