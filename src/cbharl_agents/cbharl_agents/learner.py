@@ -51,6 +51,9 @@ actions, update of the previous decision, choice), and a trial's end another,
 call them for each field (the in-process teams, :mod:`cbharl_agents.teams`, and
 the learner nodes, :mod:`cbharl_agents.agent`), and the experiment engine's
 compiled loop (:mod:`cbharl_agents.engine`) calls :func:`decide_robot` itself.
+Both encode the robot's state and hand it to :func:`decide_one` and
+:func:`end_one`, which work on any state index and action mask (the tests drive
+them on small MDPs, ``tests/test_learner_convergence.py``).
 Rewards are never passed around: a decision's reward is the difference of the
 observation's ``trial_return`` (summed by the rules kernel) between it and the
 robot's next decision or the trial's end.
@@ -245,21 +248,28 @@ def decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, tria
 
 
 @njit
-def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, i, robot, learning):
-    """The terminal step of attacker ``robot`` on field ``i`` whose trial ended: no decision is pending after it.
+def end_one(learner, p, t, state, mask, trial_return, bootstrap, learning):
+    """The terminal step of a :class:`RobotLearner` on table ``t`` whose trial ended in ``state``: none pending after.
 
     With ``learning``, the pending decision's update on the reward since it was
-    made, bootstrapping only after a timeout (a truncation, not an end).
+    made (``trial_return`` now minus then), from ``state`` and its available
+    actions ``mask`` only if ``bootstrap`` (a timeout: a truncation, not an end).
     """
-    t = i
     if learning and learner.pending_state[t] >= 0:
-        state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
-        mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
         learner.last_td[t] = _update_one(
             learner.q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
-            trial_return[i] - learner.return_at_decision[t], state, mask, outcome[i] == _TIMEOUT, p.alpha, p.gamma,
+            trial_return - learner.return_at_decision[t], state, mask, bootstrap, p.alpha, p.gamma,
         )  # fmt: skip
     learner.pending_state[t] = -1
+
+
+@njit
+def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, i, robot, learning):
+    """The terminal step of attacker ``robot`` on field ``i`` (table ``i``) whose trial ended: :func:`end_one` in
+    the robot's state then, bootstrapping only after a timeout."""
+    state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
+    mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
+    end_one(learner, p, i, state, mask, trial_return[i], outcome[i] == _TIMEOUT, learning)
 
 
 @njit
