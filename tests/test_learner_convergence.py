@@ -56,6 +56,8 @@ import pytest
 
 from cbharl_agents import learner
 from cbharl_agents.learner import POLICY_EQUATION_4, POLICY_EXPLOIT, LearnerConfig, QTables, RobotLearner
+# The cores' decorator: cached in the folder of the cores' sources' fingerprint, so an edit of the learner recompiles
+# these loops too (numba alone would key them by this file and load a copy compiled with the old learner).
 from cbharl_sim.compiled import njit
 
 pytestmark = pytest.mark.unit
@@ -65,7 +67,7 @@ N_STATES, N_ACTIONS = 3, 3
 GAMMA = 0.9
 MASKS = np.array([1 << ADVANCE | 1 << WAIT, 1 << ADVANCE | 1 << SHOOT | 1 << WAIT, 1 << SHOOT | 1 << WAIT])
 AVAILABLE = (MASKS[:, None] >> np.arange(N_ACTIONS)) & 1 == 1
-CAP = 6  # decisions in a trial before it times out
+CAP = 4  # decisions in a trial before it times out (short: timeouts are frequent, their bootstrap counts)
 TRAP = 100.0  # the start value of the unavailable actions' entries
 NO_SUGGESTION = -1
 
@@ -86,13 +88,13 @@ PI_STAR = np.array([ADVANCE, ADVANCE, SHOOT])
 # OMEGA = 0.85 (seeds 0-9).
 OMEGA = 0.85
 # DECISIONS decisions per run; every available pair then gets at least MIN_UPDATES updates (checked). TOLERANCE on
-# |Q - Q*|: over seeds 0-19 at this length the worst error of any heuristic below was 0.14 (the "always wait" one,
-# whose trials seldom reach state 2; the others' at most 0.07), and 0.2 is under a quarter of the smallest gap
-# between a state's best action and its next (0.90: the learned greedy policy must be pi*). A broken update is
-# off by far more (the report of this file's commit lists each break and the error it made).
+# |Q - Q*|: over seeds 0-19 at this length the worst error of any heuristic below was 0.091 (the "always wait"
+# one, whose trials seldom reach state 2), and 0.15 is under a sixth of the smallest gap between a state's best
+# action and its next (0.90: the learned greedy policy must be pi*). Each broken update tried was off by 0.49
+# or more (a timeout that does not bootstrap, the smallest; most by several units).
 DECISIONS = 400_000
 MIN_UPDATES = 4000
-TOLERANCE = 0.2
+TOLERANCE = 0.15
 
 
 def test_the_hand_computed_q_star_is_the_fixed_point_of_the_bellman_equation():
@@ -315,6 +317,7 @@ def test_xi_and_eta_choose_as_equations_4_and_5(xi, eta, chosen, heuristic_updat
     robot = _robot(Q_CHOICE, xi=xi, eta=eta, exploration=0.0, heuristic_update=heuristic_update)
     assert _decide(robot, 1, 0.0, suggested=WAIT, policy=POLICY_EXPLOIT, learning=False) == chosen
     assert _decide(robot, 1, 0.0, suggested=WAIT, learning=False) == chosen  # with the draws (none explores)
+    assert np.isnan(robot.tables.h).all()  # frozen choices keep no H, even with once
     h = robot.tables.heuristic([0], [1], [MASKS[1]], [WAIT])[0]
     assert np.array_equal(h, [0.0, 0.0, 2.0 - 0.5 + eta])  # equation 5, zero but for the suggestion
 
