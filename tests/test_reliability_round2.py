@@ -376,8 +376,8 @@ def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
          f"simulator: --params-file {malformed}: not valid YAML at line 2, column 1"),
         ([*simulator_argv(), "--params-file", str(tmp_path)], f"simulator: --params-file {tmp_path}: is a directory"),
         # Probe of issue 12, round 3: YAML that parses into nothing usable, or into no mapping of nodes.
-        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: not valid YAML: nested too deeply"),
-        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not valid YAML: Exceeds the limit"),
+        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: too large at line 3, column "),
+        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not valid YAML at line 3, column 14: Exceeds the limit"),
         ([*simulator_argv(), "--params-file", str(scalar)],
          f"simulator: --params-file {scalar}: the top level must be a mapping of node names to their ros__parameters, got a int"),
         ([*simulator_argv(), "--params-file", str(sequence)],
