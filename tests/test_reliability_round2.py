@@ -536,6 +536,8 @@ def test_a_full_disk_is_said_in_one_line_each_and_run_json_says_what_was_lost(la
     failure = run.lines[-1].rstrip("\n")
     assert re.match(r"cbharl-launch: learner_attacker\d's final checkpoint is not saved: .*; its log ends with: .*cannot save "
                     r"checkpoint .*attacker\d.ckpt after 10 trials \(No space left on device\); the last whole one stays", failure), run.output  # fmt: skip
+    # Issue 22: the full disk costs both learners their final checkpoints, and the line named only the first.
+    assert all(f"learner_attacker{r}'s final checkpoint is not saved" in failure for r in (1, 2)), failure
     logs = "".join(log.read_text() for log in (out / "logs").glob("*.log"))
     assert "Traceback" not in logs and "Traceback" not in run.output
     report = json.loads((out / "run.json").read_text())
