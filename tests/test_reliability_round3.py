@@ -45,7 +45,8 @@ def test_the_launcher_and_every_node_check_the_environment_before_rclpy(tmp_path
         env = dict(os.environ)
         env.pop("ROS_LOG_DIR", None), env.pop("ROS_HOME", None)
         if variable == "read_only_home":
-            env["HOME"], expected = str(home), f"ROS's log folder (from HOME): {home}/.ros/log cannot be made (Read-only file system)"
+            env["HOME"], expected = str(home), (f"ROS's log folder (from HOME): {home}/.ros/log cannot be made (Read-only file "
+                                                "system); set ROS_LOG_DIR (or ROS_HOME) to a folder that can be written")  # fmt: skip
         else:
             value = variable.removeprefix("domain_")
             env["ROS_DOMAIN_ID"], expected = value, f"ROS_DOMAIN_ID = '{value}' is not allowed: expected an integer 0 to 232, or unset"
@@ -92,7 +93,9 @@ def test_a_stalled_graph_is_reported_naming_the_simulator_and_stopped_with_every
     failure = [line for line in run.lines if "the graph is stalled" in line]
     assert code == 1 and failure, run.output
     assert re.match(r"cbharl-launch: the graph is stalled \(--stall-time 6 s, not paused\): simulator went quiet \(nothing from it "
-                    r"on /diagnostics for \d+ s\); no progress for \d+ s; stopping the run", failure[-1]), failure  # fmt: skip
+                    r"on /diagnostics for \d+ s\); no progress for \d+ s; stopping the run \(--respawn would restart it\)$",
+                    failure[-1]), failure  # fmt: skip
+    assert len(failure) == 1, failure  # said once
     report = json.loads((out / "run.json").read_text())
     assert report["failed"].startswith("the graph is stalled") and 0 < report["trials_played"] < 400
     assert len(rows_of(out)) == report["trials_played"]
@@ -153,13 +156,20 @@ def test_a_trial_cut_short_by_a_reset_is_a_row_of_trials_csv_with_its_cause_and_
 def test_sigterm_to_a_retrieval_service_that_loaded_a_large_case_base_is_said_at_once(spawn, tmp_path):
     """It took 15-35 s to stop and said nothing: now it says what it does at once (releasing the case base takes seconds)."""
     from conftest import wait_for_line
+    from rosprobe import Probe
     from test_casebase import GOOD
+    from test_retrieval_node import ask, state_at_case
 
     case = GOOD.split("\n", 1)[1]
     big = tmp_path / "big.yaml"
     big.write_text("cases:\n" + "".join(case.replace("wing_left", f"wing_{i}") for i in range(30_000)))
     node = spawn(*node_argv(RETRIEVAL, f"case_file:={big}"))
     wait_for_line(node, re.compile(r"retrieval: 120000 cases \(30000 hand-written"), 200)
+    probe = Probe("round3_sigterm")
+    try:
+        ask(probe, state_at_case(0), 0)  # it spins: its signal handlers are in place (before, SIGTERM ends it at once)
+    finally:
+        probe.close()
     os.killpg(node.pid, signal.SIGTERM)
     wait_for_line(node, re.compile(r"\[retrieval\]: stopping: releasing the 120000 cases \(seconds, for a large case base\)$"), 10)
     assert node.wait(timeout=120) == 0

@@ -411,7 +411,7 @@ class StallWatch:
         head = f"the graph is stalled (--stall-time {self.stall_time:g} s, not paused): "
         if quiet:
             seconds, node = quiet[-1]
-            progress = f"no progress for {still:.0f} s" if still > self.stall_time else "the simulator still ticks"
+            progress = f"no progress for {still:.0f} s" if node == "simulator" or still > self.stall_time else "the simulator still ticks"
             return Stall(node, head + f"{node} went quiet (nothing from it on /diagnostics for {seconds:.0f} s); {progress}")
         if still <= self.stall_time:
             return None
@@ -931,8 +931,8 @@ class Launcher:
         if stall is None:
             return
         child = self.children[self.host[stall.node]]
-        self.warnings.append(stall.report)
         if self.args.respawn and child.respawns < self.args.max_respawns and child.proc.poll() is None:
+            self.warnings.append(stall.report)
             self.say(f"{stall.report}; killing {child.spec.name} (pid {child.proc.pid}) to respawn it")
             os.killpg(child.proc.pid, signal.SIGKILL)  # check_children respawns it (a stopped process too)
             self.stall.restarted(stall.node, now, START_TIMEOUT)
