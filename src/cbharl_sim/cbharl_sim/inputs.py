@@ -297,7 +297,10 @@ def parse_yaml(text: str | bytes, name: str, *, schema: str = YAML_1_1, lines: b
                             kind="bound") from None  # fmt: skip
         context = " ".join(str(err.context).split())[:100] if err.context and err.problem else ""
         raise YamlError(name, problem, line, column, context, err.context_mark.line + 1 if context and err.context_mark else 0) from None
-    except yaml.YAMLError as err:  # e.g. bytes that are not UTF-8 (the reader's error)
+    except yaml.reader.ReaderError as err:  # a character YAML does not allow (a NUL, a control character)
+        what = f"#x{err.character:04x}" if isinstance(err.character, int) else repr(err.character)
+        raise YamlError(name, f"the character {what} at byte {err.position} is not allowed in YAML ({err.reason})") from None
+    except yaml.YAMLError as err:
         raise YamlError(name, " ".join(str(err).split())[:200]) from None
 
 
