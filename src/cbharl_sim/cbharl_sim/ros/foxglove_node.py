@@ -14,8 +14,11 @@ It serves, through foxglove-sdk's WebSocket server (protocol ``foxglove.websocke
   ``/field_state`` at most ``scene_hz`` times a second, and only while a client subscribes;
 * every topic of the graph (:class:`cbharl_sim.ros.topics.GraphTap`) as its CDR bytes with
   its ros2msg schema, as Foxglove's own ROS bridge serves them: Foxglove decodes them, so
-  its Raw Messages, Plot and State panels show them. A message goes out only to a client
-  subscribed to its topic; otherwise its cost is the subscription's callback.
+  its Raw Messages, Plot and State panels show them.
+
+It advertises every topic it finds, and subscribes a ROS topic only while a client subscribes
+to it (or to the scene, which takes ``/field_state`` and ``/case_suggestion``), checked every
+``FOLLOW_PERIOD``: with no client it costs the graph nothing per message.
 
 Security: the server binds to 127.0.0.1 (this machine only) unless ``host`` says otherwise;
 it has no authentication, so on another address anyone who reaches the port sees every
@@ -44,6 +47,7 @@ from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import ACTION_NONE, N_ATTACKERS, ROBOT_NAMES
 
 PROGRAM = "foxglove_bridge"
+FOLLOW_PERIOD = 0.2  # [s] how often the ROS subscriptions follow the clients' subscriptions
 
 
 class FoxgloveBridgeNode(Node):
@@ -56,7 +60,7 @@ class FoxgloveBridgeNode(Node):
         except RuntimeError as err:
             raise SettingError(f"cannot serve on {settings.host}:{settings.port} ({err})") from None
         self._scene = SceneUpdateChannel(SCENE_TOPIC, context=self._foxglove)
-        self._channels: dict[str, foxglove.Channel | None] = {}  # None: no definition installed, not served
+        self._channels: dict[str, foxglove.Channel] = {}  # topics without a definition installed are not served
         self._state_topic = self.resolve_topic_name(graph.FIELD_STATE)
         self._case_topic = self.resolve_topic_name(graph.CASE_SUGGESTION)
         self._state: bytes | None = None  # the latest /field_state, still serialized
@@ -64,8 +68,9 @@ class FoxgloveBridgeNode(Node):
         self._case: bytes | None = None
         self._last_actions = [ACTION_NONE] * N_ATTACKERS
         self._regions = SoccerBatch(SimConfig(), 0, [0]).home_regions
-        self.tap = GraphTap(self, self._on_message, settings.discovery_period)
+        self.tap = GraphTap(self, self._on_message, settings.discovery_period, on_topic=self._advertise, lazy=True)
         self.create_timer(1.0 / settings.scene_hz, self._publish_scene)
+        self.create_timer(FOLLOW_PERIOD, self._follow_clients)
         self.get_logger().info(f"serving the graph to Foxglove on ws://{settings.host}:{self.server.port}")
 
     def _on_message(self, topic: str, data: bytes, log_time: int) -> None:
@@ -73,20 +78,27 @@ class FoxgloveBridgeNode(Node):
             self._state = data
         elif topic == self._case_topic:
             self._case = data
-        channel = self._channels.get(topic, False)
-        if channel is False:
-            channel = self._channels[topic] = self._channel(topic)
+        channel = self._channels.get(topic)
         if channel is not None and channel.has_sinks():
             channel.log(data, log_time=log_time)
 
-    def _channel(self, topic: str) -> foxglove.Channel | None:
+    def _advertise(self, topic: str) -> None:
+        """A channel for a topic the tap found: its CDR bytes with the type's full ros2msg definition."""
         type_name = self.tap.types[topic]
         try:
             schema = foxglove.Schema(name=type_name, encoding=SCHEMA_ENCODING, data=message_definition(type_name).encode())
         except LookupError as err:
             self.get_logger().warn(f"not serving {topic}: {err}")
-            return None
-        return foxglove.Channel(topic, message_encoding="cdr", schema=schema, context=self._foxglove)
+            return
+        self._channels[topic] = foxglove.Channel(topic, message_encoding="cdr", schema=schema, context=self._foxglove)
+
+    def _follow_clients(self) -> None:
+        """Take each ROS topic while a client watches it, or the scene made from it."""
+        scene = self._scene.has_sinks()
+        for topic in self.tap.types:
+            channel = self._channels.get(topic)
+            for_scene = scene and topic in (self._state_topic, self._case_topic)
+            self.tap.take(topic, for_scene or (channel is not None and channel.has_sinks()))
 
     def _labels(self, msg: FieldState) -> list[str]:
         """Each robot's name, an attacker's with its last action (the current one, or the one before a decision)."""

@@ -68,18 +68,25 @@ class GraphTap:
     """Raw subscriptions to every topic of the graph (see the module's doc) on ``node``.
 
     ``on_message(topic, data, log_time)`` gets each message: the topic's resolved name, its CDR
-    bytes, and when it came [ns since the epoch]. :meth:`channel_info` describes a topic as
-    its publishers offer it. A topic whose type cannot be imported is skipped, with a warning.
+    bytes, and when it came [ns since the epoch]. ``on_topic(topic)``, if given, is told of each
+    topic found (its type in :attr:`types`). ``lazy``: find the topics but subscribe none until
+    :meth:`take` says so (a viewer takes only what a client watches). :meth:`channel_info`
+    describes a topic as its publishers offer it. A topic whose type cannot be imported is
+    skipped, with a warning.
     """
 
-    def __init__(self, node: Node, on_message: Callable[[str, bytes, int], None], discovery_period: float) -> None:
+    def __init__(self, node: Node, on_message: Callable[[str, bytes, int], None], discovery_period: float,
+                 on_topic: Callable[[str], None] | None = None, lazy: bool = False) -> None:  # fmt: skip
         self._node = node
         self._on_message = on_message
+        self._on_topic = on_topic
+        self._lazy = lazy
         self.types: dict[str, str] = {}  # resolved topic name -> pkg/msg/Type
+        self._found: dict[str, tuple[type, QoSProfile]] = {}  # topic -> its message class and the QoS to take it with
         self._subscriptions: dict[str, Subscription] = {}
         self._skipped: set[str] = set()
         for name, type_name, qos in graph.graph_topics():
-            self._subscribe(node.resolve_topic_name(name), type_name, tap_qos(qos.reliability, qos.durability))
+            self._find(node.resolve_topic_name(name), type_name, tap_qos(qos.reliability, qos.durability))
         self.discover()
         node.create_timer(discovery_period, self.discover)
 
@@ -88,7 +95,7 @@ class GraphTap:
         hidden = any(part.startswith("_") for part in topic.split("/"))
         return not hidden and (namespace == "/" or topic.startswith(namespace.rstrip("/") + "/"))
 
-    def _subscribe(self, topic: str, type_name: str, qos: QoSProfile) -> None:
+    def _find(self, topic: str, type_name: str, qos: QoSProfile) -> None:
         try:
             cls = message_class(type_name)
         except LookupError as err:
@@ -97,9 +104,22 @@ class GraphTap:
                 self._node.get_logger().warn(f"not taking {topic}: {err}")
             return
         self.types[topic] = type_name
-        self._subscriptions[topic] = self._node.create_subscription(
-            cls, topic, lambda data, topic=topic: self._on_message(topic, data, time.time_ns()), qos, raw=True
-        )
+        self._found[topic] = (cls, qos)
+        if self._on_topic is not None:
+            self._on_topic(topic)
+        if not self._lazy:
+            self.take(topic, True)
+
+    def take(self, topic: str, wanted: bool) -> None:
+        """Subscribe topic ``topic`` (found), or with ``wanted`` false stop taking it."""
+        subscription = self._subscriptions.get(topic)
+        if wanted and subscription is None:
+            cls, qos = self._found[topic]
+            self._subscriptions[topic] = self._node.create_subscription(
+                cls, topic, lambda data, topic=topic: self._on_message(topic, data, time.time_ns()), qos, raw=True
+            )
+        elif not wanted and subscription is not None:
+            self._node.destroy_subscription(self._subscriptions.pop(topic))
 
     def drain(self) -> None:
         """Hand over the messages the subscriptions still hold: after a stop, what came before it and the executor
@@ -114,13 +134,13 @@ class GraphTap:
                 self._on_message(topic, taken[0], time.time_ns())
 
     def discover(self) -> None:
-        """Subscribe every topic in scope not taken yet that has a publisher."""
+        """Find (and unless lazy subscribe) every topic in scope not found yet that has a publisher."""
         for topic, types in self._node.get_topic_names_and_types():
             if topic in self.types or topic in self._skipped or not self._in_scope(topic):
                 continue
             offered = [info.qos_profile for info in self._node.get_publishers_info_by_topic(topic)]
             if offered:
-                self._subscribe(topic, types[0], adapted_qos(offered))
+                self._find(topic, types[0], adapted_qos(offered))
 
     def channel_info(self, topic: str) -> ChannelInfo:
         """Topic ``topic`` (taken) as its publishers offer it now: type, QoS profiles, type hash."""
