@@ -9,7 +9,8 @@ the variants interleaved (plain, foxglove, ..., plain, foxglove, ...) so that a 
 the machine's load hits them alike:
 
 * ``plain``: the graph alone (the baseline);
-* ``foxglove``: with ``--foxglove`` (the bridge takes every topic; no client connected);
+* ``foxglove``: with ``--foxglove`` (the bridge advertises every topic; no client connected, so it
+  subscribes none);
 * ``foxglove+client``: the same, with a WebSocket client of this script subscribed to
   ``/field_scene`` and ``/field_state`` from before the first trial to the end;
 * ``record``: with ``--record`` (the recorder writes every topic).
@@ -50,6 +51,7 @@ def free_port() -> int:
 async def _client(port: int, done: threading.Event) -> int:
     """Subscribe /field_scene and /field_state; count the message data frames until ``done``."""
     from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
 
     frames = 0
     async with connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], max_size=None) as ws:
@@ -59,6 +61,8 @@ async def _client(port: int, done: threading.Event) -> int:
                 message = await asyncio.wait_for(ws.recv(), 0.5)
             except TimeoutError:
                 continue
+            except ConnectionClosed:  # the graph stopped
+                break
             if isinstance(message, bytes):
                 frames += 1
                 continue
