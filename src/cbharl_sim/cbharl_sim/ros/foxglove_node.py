@@ -82,9 +82,8 @@ class FoxgloveBridgeNode(Node):
         if channel is not None and channel.has_sinks():
             channel.log(data, log_time=log_time)
 
-    def _advertise(self, topic: str) -> None:
+    def _advertise(self, topic: str, type_name: str) -> None:
         """A channel for a topic the tap found: its CDR bytes with the type's full ros2msg definition."""
-        type_name = self.tap.types[topic]
         try:
             schema = foxglove.Schema(name=type_name, encoding=SCHEMA_ENCODING, data=message_definition(type_name).encode())
         except LookupError as err:

@@ -68,15 +68,15 @@ class GraphTap:
     """Raw subscriptions to every topic of the graph (see the module's doc) on ``node``.
 
     ``on_message(topic, data, log_time)`` gets each message: the topic's resolved name, its CDR
-    bytes, and when it came [ns since the epoch]. ``on_topic(topic)``, if given, is told of each
-    topic found (its type in :attr:`types`). ``lazy``: find the topics but subscribe none until
+    bytes, and when it came [ns since the epoch]. ``on_topic(topic, type_name)``, if given, is told
+    of each topic found. ``lazy``: find the topics but subscribe none until
     :meth:`take` says so (a viewer takes only what a client watches). :meth:`channel_info`
     describes a topic as its publishers offer it. A topic whose type cannot be imported is
     skipped, with a warning.
     """
 
     def __init__(self, node: Node, on_message: Callable[[str, bytes, int], None], discovery_period: float,
-                 on_topic: Callable[[str], None] | None = None, lazy: bool = False) -> None:  # fmt: skip
+                 on_topic: Callable[[str, str], None] | None = None, lazy: bool = False) -> None:  # fmt: skip
         self._node = node
         self._on_message = on_message
         self._on_topic = on_topic
@@ -106,7 +106,7 @@ class GraphTap:
         self.types[topic] = type_name
         self._found[topic] = (cls, qos)
         if self._on_topic is not None:
-            self._on_topic(topic)
+            self._on_topic(topic, type_name)
         if not self._lazy:
             self.take(topic, True)
 
