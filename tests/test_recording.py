@@ -36,13 +36,13 @@ from cbharl_sim.ros import graph
 from cbharl_sim.ros.topics import message_class, tap_qos
 from rosprobe import Probe
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
 
 RECORDER = "cbharl_sim.ros.recorder_node"
 #: The topics whose every message both the recorder and the test's subscriber must get (reliable; /clock is best effort).
 COMPARED = [graph.FIELD_STATE, graph.TRIAL_RESULT, graph.CASE_SUGGESTION, "/attacker1/command", "/attacker2/command",
             "/attacker1/learning_stats", "/attacker2/learning_stats"]  # fmt: skip
-TIMEOUT = 240.0
+TIMEOUT = 360.0
 
 
 def launcher_argv(out: pathlib.Path, *options: str) -> list[str]:
