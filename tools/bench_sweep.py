@@ -31,6 +31,7 @@ import dataclasses
 import os
 import pathlib
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -101,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--hogs", type=int, default=2, help="CPU hogs of the loaded phase (0: no loaded phase)")
     parser.add_argument("--results-dir", default="/tmp/bench-sweep")
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # a stopped benchmark still stops its hogs and clusters
     root = pathlib.Path(args.results_dir)
     shutil.rmtree(root, ignore_errors=True)
     root.mkdir(parents=True)

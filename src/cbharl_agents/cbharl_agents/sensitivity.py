@@ -85,6 +85,7 @@ import yaml
 from cbharl_agents import ablations, analysis, sweep
 from cbharl_agents.curves import moving_average
 from cbharl_agents.protocol import LABELS, PRESETS, PRIMARY_READING, READING_TEXT, ExperimentConfig
+from cbharl_agents.report import jsonable
 from cbharl_sim.files import atomic_write, git_commit
 from cbharl_sim.vocabulary import Outcome
 
@@ -320,7 +321,7 @@ def run_sensitivity(preset: str = "full", results_dir: str | os.PathLike = "resu
         "retried_tasks": [key for r in results for key in r["retried"]],
         "wall_seconds": time.perf_counter() - start,
     }  # fmt: skip
-    atomic_write(partial / "sensitivity.json", (json.dumps(sweep.ex.jsonable(summary), indent=2) + "\n").encode())
+    atomic_write(partial / "sensitivity.json", (json.dumps(jsonable(summary), indent=2) + "\n").encode())
     if final.exists():  # rename the finished run into place; the old one goes only once the new one is there
         old = final.with_name(f".sensitivity-old-{os.getpid()}")
         final.rename(old)
