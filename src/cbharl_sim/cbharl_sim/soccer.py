@@ -96,10 +96,26 @@ Opponents
     leaves no shot at the goal; decided and measured). Both act on
     the ball as they saw it ``opponent_reaction_time`` ago (its position minus
     its velocity times that time): the latency of an AIBO's vision, world model
-    and walk. A defender that reaches a free ball in its region clears it back,
-    ``clear_side_angle`` off straight back to a random side, with
-    ``clear_angle_noise``; a ball held within its reach is taken at
-    ``steal_rate`` and cleared. Any goalie touch ends the trial as ``BLOCK``.
+    and walk. A defender that reaches a free ball in its region clears it; a
+    ball held within its reach is taken at ``steal_rate`` and cleared. Any
+    goalie touch ends the trial as ``BLOCK``.
+
+    The clearance (rules v5) is an AIBO kick, the attackers' kick model with
+    its ERS-7 figures (``kick_speed``, ``kick_speed_noise``,
+    ``kick_angle_noise``), aimed as a defender clears: away from its goal and
+    towards the nearer touch line, ``clear_angle`` (45 degrees) off straight
+    back; a ball exactly on the field's axis goes to a random side. Why: the
+    defender is an AIBO like the attackers, and a defender under pressure
+    plays the ball wide and up the field, never across its own goal; the
+    bisector of "away from the goal" and "to the touch line" is that
+    clearance with no further parameter. The paper's section 6 explains
+    CBR's fewer balls out by "the defender had less opportunities to take the
+    ball and kick it out of the field": taking the ball usually means kicking
+    it out. (Rules v2-v4 pushed the ball back into play at a calibrated
+    1.23 m/s, about 1.5 m of roll, so a bounce off the defender helped the
+    attackers.) The rules count each trial's clearances and defender touches
+    (``FieldArrays.clearances``, ``defender_touches``, ``cleared_last``) for
+    ``tools/diagnose.py defender``.
     ``defender_on_field = false`` (tests and baselines only) parks the defender
     beyond the carpet (``DEFENDER_OFF_FIELD``), where it touches nothing.
 
@@ -177,6 +193,9 @@ Version history
         a holder within reach of its aim point (in the goal mouth) kicks along
         its heading (it used to turn back and forth around the point until the
         time limit); calibration 3.
+    v5: the defender's clearance is an AIBO kick away from its goal towards the
+        nearer touch line (``clear_speed``, ``clear_side_angle`` and
+        ``clear_angle_noise`` are gone); calibration 4.
 """
 
 from __future__ import annotations
@@ -216,6 +235,9 @@ class FieldArrays:
     action_time: np.ndarray  # (B, 2) time since the action started [s]
     kicked: np.ndarray  # (B, 2) bool: the kick or pass of the current action has left
     ghost: np.ndarray  # (B,) robot the ball just left and passes through until clear of it, -1 if none
+    clearances: np.ndarray  # (B,) the defender's clearances in this trial
+    defender_touches: np.ndarray  # (B,) the defender's touches of the ball in this trial (clearances, deflections)
+    cleared_last: np.ndarray  # (B,) bool: the ball's last touch was the defender's clearance
     start: np.ndarray  # (B, 2, 2) where the current action started (dribble distance)
     must_decide: np.ndarray  # (B, 2) bool
     decision_step: np.ndarray  # (B, 2) step at which the robot started waiting
@@ -343,6 +365,9 @@ class SoccerBatch:
             action_time=np.zeros((n, 2)),
             kicked=np.zeros((n, 2), dtype=bool),
             ghost=np.full(n, -1, dtype=np.int64),
+            clearances=np.zeros(n, dtype=np.int64),
+            defender_touches=np.zeros(n, dtype=np.int64),
+            cleared_last=np.zeros(n, dtype=bool),
             start=np.zeros((n, 2, 2)),
             must_decide=np.zeros((n, 2), dtype=bool),
             decision_step=np.zeros((n, 2), dtype=np.int64),
@@ -444,6 +469,9 @@ class SoccerBatch:
             s.pos[i, :2], s.heading[i, :2] = self._start_poses(i, d, centres)
         s.holder[idx] = -1
         s.ghost[idx] = -1
+        s.clearances[idx] = 0
+        s.defender_touches[idx] = 0
+        s.cleared_last[idx] = False
         s.action[idx] = ACTION_NONE
         s.action_time[idx] = 0.0
         s.kicked[idx] = False

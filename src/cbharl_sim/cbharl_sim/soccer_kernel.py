@@ -60,7 +60,8 @@ def params(config: SimConfig) -> Params:
 #: ``(B, block, N_NORMAL)``, with ``cursor`` ``(B,)``, its next row.
 BatchArrays = collections.namedtuple(
     "BatchArrays",
-    "ball ball_vel pos vel heading holder action action_time kicked ghost start must_decide decision_step decisions "
+    "ball ball_vel pos vel heading holder action action_time kicked ghost clearances defender_touches cleared_last start "
+    "must_decide decision_step decisions "
     "attack_direction trial step outcome trial_return done uniform normal cursor",
 )
 
@@ -191,6 +192,7 @@ def advance(p, b, reward):
     action, action_time, kicked, start, must_decide = b.action, b.action_time, b.kicked, b.start, b.must_decide
     decision_step, step, outcome, done, attack_direction = b.decision_step, b.step, b.outcome, b.done, b.attack_direction
     trial_return = b.trial_return
+    clearances, defender_touches, cleared_last = b.clearances, b.defender_touches, b.cleared_last
     uniform, normal, cursor = b.uniform, b.normal, b.cursor
     dt = p.dt
     for i in range(ball.shape[0]):
@@ -358,15 +360,22 @@ def advance(p, b, reward):
         if stolen and action[i, h] != NONE:
             end[h] = True
         if clear:
-            # Straight back would hit the robot in front of the defender: it sweeps to a random side.
-            sweep = 1.0 if u[U_CLEAR_SIDE] < 0.5 else -1.0
-            direction = (math.pi if d > 0 else 0.0) + sweep * p.clear_side_angle + p.clear_angle_noise * z[N_CLEAR_ANGLE]
-            speed = p.clear_speed * max(0.1, 1 + 0.2 * z[N_CLEAR_SPEED])
+            # An AIBO kick (the attackers' kick model), aimed as a defender clears: away from its goal, towards
+            # the nearer touch line (a ball on the axis: a random side), clear_angle off straight back.
+            if by0 != 0.0:
+                side = 1.0 if by0 > 0 else -1.0
+            else:
+                side = (1.0 if u[U_CLEAR_SIDE] < 0.5 else -1.0) * d  # mirrored with the field
+            direction = (math.pi if d > 0 else 0.0) - d * side * p.clear_angle + p.kick_angle_noise * z[N_CLEAR_ANGLE]
+            speed = p.kick_speed * max(0.1, 1 + p.kick_speed_noise * z[N_CLEAR_SPEED])
             vx, vy = speed * math.cos(direction), speed * math.sin(direction)
+            clearances[i] += 1
+            defender_touches[i] += 1
         if release or stolen:
             ghost[i] = h  # the ball leaves its holder's front, through its body
         if release or clear:
             h = -1
+        cleared_last[i] = clear or (cleared_last[i] and h < 0 and not release)
         if goalie_gap <= p.opponent_reach:
             result = O_BLOCK
 
@@ -407,6 +416,9 @@ def advance(p, b, reward):
                 result = O_BLOCK
             elif first >= 0:
                 trap = first < 2 and new_speed <= p.receive_max_speed and u[U_RECEIVE + first] < p.receive_probability
+                cleared_last[i] = False
+                if first == 2:
+                    defender_touches[i] += 1
                 if trap:
                     h = first
                     if action[i, h] != NONE:
