@@ -37,8 +37,9 @@ call per tick for all of a batch's sessions) and a worker pays its start-up
 once. A field's results do not depend on the batch it runs in, so a cell's
 numbers are bit for bit those of :func:`~cbharl_agents.experiment.run_experiment`
 (``cbharl-experiment``) with the same settings, whatever the cluster (tested).
-Tasks get ``retries`` (Dask re-runs a task whose worker failed or was lost); a
-task that ran more than once is reported.
+Dask re-runs a task whose worker was lost (up to its scheduler's
+``allowed-failures``, 3 by default), and one that raised up to ``RETRIES`` times;
+a task that ran more than once is reported.
 
 Files, each written atomically. When a cell's last job is in, a task on a
 worker makes its files from the jobs' results (:func:`cell_files`: the
@@ -100,7 +101,7 @@ from cbharl_sim.vocabulary import Outcome
 SECTIONS = {"experiment": ex.ExperimentConfig, "learner": LearnerConfig, "retrieval": RetrievalConfig}
 TOP_KEYS = ("name", "experiment", "grid", "heatmap")
 CASE_NAMES = {"real": CASE_FILE_NAME, "wrong": WRONG_CASE_FILE_NAME}
-#: Dask re-runs a task this many more times if its worker fails or is lost.
+#: Dask re-runs a task that raised this many more times (a lost worker's tasks: the scheduler's allowed-failures).
 RETRIES = 3
 
 
