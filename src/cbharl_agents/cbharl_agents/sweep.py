@@ -345,9 +345,18 @@ def heatmap_png(sweep: Sweep, rows: list[dict]) -> bytes:
 
 
 # ----------------------------------------------------------------------------- run
-def _attempts(client, key: str) -> int:
-    """How many times the scheduler started ``key`` (more than 1: Dask re-ran it after a failure or a lost worker)."""
-    return max(1, sum(1 for entry in client.story(key) if entry[0] == "scheduler" and entry[3] == "processing"))
+def _attempts(client, keys: Sequence[str]) -> dict[str, int]:
+    """How many times the scheduler started each of ``keys`` (more than 1: Dask re-ran it after a failure or a lost
+    worker), from the scheduler's transition log alone (a cluster-wide story would wait for every busy worker)."""
+
+    def count(dask_scheduler, keys):
+        counts = dict.fromkeys(keys, 0)
+        for transition in dask_scheduler.story(*keys):
+            if transition.key in counts and transition.finish == "processing":
+                counts[transition.key] += 1
+        return counts
+
+    return {key: max(1, n) for key, n in client.run_on_scheduler(count, keys=list(keys)).items()}
 
 
 def run_sweep(
@@ -421,13 +430,8 @@ def run_sweeps(
             finished = as_completed(list(what))
             for future in finished:
                 k, cell, order = what.pop(future)
-                attempts = _attempts(client, future.key)
                 if future.status == "error":
                     future.result()  # raises the task's error
-                if attempts > 1:
-                    retried[k].append(future.key)
-                    bar.write(f"cbharl-sweep: task {future.key} ran {attempts} times "
-                              f"(a worker failed or was lost; Dask re-ran it)", file=sys.stderr)  # fmt: skip
                 bar.update(1)
                 if order is None:  # a cell's files: written here, experiment.json last (it marks the cell done)
                     files = future.result()
@@ -435,22 +439,29 @@ def run_sweeps(
                         atomic_write(cell_dir[k, cell.index] / name, files[name])
                     continue
                 jobs = jobs_of[k, cell.index]
-                jobs[order] = (future, attempts)
-                if all(jobs):  # the cell's files made by a worker, from its jobs' results where they are
+                jobs[order] = future
+                if all(f is not None for f in jobs):  # the cell's files made by a worker, from its jobs' results where they are
                     del jobs_of[k, cell.index]
+                    attempts = _attempts(client, [f.key for f in jobs])
+                    for key, n in attempts.items():
+                        if n > 1:
+                            retried[k].append(key)
+                            bar.write(f"cbharl-sweep: task {key} ran {n} times (a worker failed or was lost; Dask re-ran it)",
+                                      file=sys.stderr)  # fmt: skip
                     (cell_dir[k, cell.index] / "experiment.json").unlink(missing_ok=True)
                     files = client.submit(cell_files, cell, str(cell_dir[k, cell.index]), time.perf_counter() - start, n_workers,
-                                          [n for _, n in jobs], *(f for f, _ in jobs), key=f"{sweeps[k].name}-{cell.name}-files-{run_id}",
+                                          list(attempts.values()), *jobs, key=f"{sweeps[k].name}-{cell.name}-files-{run_id}",
                                           retries=RETRIES, pure=False, priority=1)  # fmt: skip
                     what[files] = (k, cell, None)
                     keys.append((k, files.key))
                     finished.add(files)
             bar.close()
-            # A finished job whose result was on a lost worker is run again for its cell's files: report it too.
+            # The files tasks, and a finished job whose result was on a lost worker (run again for its cell's files).
+            attempts = _attempts(client, [key for _, key in keys])
             for k, key in keys:
-                if key not in retried[k] and (attempts := _attempts(client, key)) > 1:
+                if key not in retried[k] and attempts[key] > 1:
                     retried[k].append(key)
-                    log(f"cbharl-sweep: task {key} ran {attempts} times (its result was on a lost worker; Dask re-ran it)")
+                    log(f"cbharl-sweep: task {key} ran {attempts[key]} times (a worker failed or was lost; Dask re-ran it)")
     finally:
         if client is not None:
             client.close()
