@@ -23,7 +23,7 @@ the ball in that trial (a clearance or a deflection), from the rules' own counte
 ``suggestions``: how much of a heuristic learner's play its heuristic covers. Trains one
 algorithm's tables in-process as ``kick-values`` does, then plays them in reading B and counts,
 over the decisions, those where the heuristic suggested an action (a case's, or the rule's), with
-and without the ball, and how often the suggestion was played (exploration takes the rest). The
+and without the ball. The
 CBR-alone team plays its scripted default (the rule's play) where CB-HAQL plays its Q-table.
 
 Usage:
@@ -89,11 +89,18 @@ class HolderRecorder:
         self.team.end_trial(obs, fields)
 
 
-def kick_values(args: argparse.Namespace) -> None:
+def trained_team(args: argparse.Namespace) -> tuple[list[int], teams.LearningTeam]:
+    """``args.algorithm``'s team trained ``args.trials`` trials in-process on ``args.sessions`` fields, then frozen
+    to play reading B (as trained); the sessions and the team."""
     sessions = list(range(args.sessions))
     team = teams.make_team(args.algorithm, args.seed, sessions, retriever=Retriever(load_case_base()))
     teams.play(SoccerBatch(SimConfig(), args.seed, sessions), team, args.trials)
     team.learning, team.policy = False, POLICY_EQUATION_4
+    return sessions, team
+
+
+def kick_values(args: argparse.Namespace) -> None:
+    sessions, team = trained_team(args)
     recorder = HolderRecorder(team)
     outcomes = teams.play(SoccerBatch(SimConfig(), args.seed + 1, sessions), recorder, args.evaluation)
     print(f"{args.algorithm}, {args.sessions} sessions x {args.trials} training trials, reading B over "
@@ -124,10 +131,7 @@ class SuggestionCounter:
 
 
 def suggestions(args: argparse.Namespace) -> None:
-    sessions = list(range(args.sessions))
-    team = teams.make_team(args.algorithm, args.seed, sessions, retriever=Retriever(load_case_base()))
-    teams.play(SoccerBatch(SimConfig(), args.seed, sessions), team, args.trials)
-    team.learning, team.policy = False, POLICY_EQUATION_4
+    sessions, team = trained_team(args)
     counter = team.heuristic = SuggestionCounter(team.heuristic)
     outcomes = teams.play(SoccerBatch(SimConfig(), args.seed + 1, sessions), team, args.evaluation)
     c = counter.counts
