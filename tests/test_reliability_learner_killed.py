@@ -63,6 +63,8 @@ def test_realtime_plays_on_with_the_dead_learners_robot_standing_and_a_restarted
     stats = probe.record(LearningStats, f"/attacker1/{graph.LEARNING_STATS}", graph.LEARNING_STATS_QOS)
     diagnostics = probe.record(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
     probe.spin_until(lambda: states and stats, DEADLINE, "attacker1's first finished trial (and its checkpoint)")
+    # attacker2 may still be starting (a loaded machine): the field plays on without it, so wait until it has played.
+    probe.spin_until(lambda: any(m.robots[1].action != ACTION_NONE for _, m in states), DEADLINE, "attacker2's first action")
 
     os.killpg(first.pid, signal.SIGKILL)
     first.wait()
