@@ -27,9 +27,9 @@ import dataclasses
 
 import numpy as np
 
-from cbharl_agents.heuristics import NoHeuristic, RuleHeuristic
+from cbharl_agents import algorithms
 from cbharl_agents.learner import LearnerConfig, RobotLearner
-from cbharl_agents.teams import ALGORITHMS, LEARNING_ALGORITHMS, robot_tables
+from cbharl_agents.teams import robot_tables
 from cbharl_cbr.policy import cbr_actions
 from cbharl_cbr.tracker import NO_SUGGESTION
 from cbharl_sim.seeding import MAX_SEED
@@ -37,17 +37,13 @@ from cbharl_sim.settings import setting
 from cbharl_sim.soccer import Observation
 from cbharl_sim.vocabulary import N_ATTACKERS, Outcome
 
-#: The algorithms whose robots ask the retrieval service at every decision.
-CASE_ALGORITHMS = ("cbhaql", "cbr")
-
-
 @dataclasses.dataclass(frozen=True)
 class LearnerNodeSettings:
     """How a learner node plays (ROS parameters of node ``learner``, besides :class:`LearnerConfig`)."""
 
     algorithm: str = setting(
-        "cbhaql", "q: Q-learning; haql: the HAQL rule; cbhaql: case-based heuristics; cbr: cases alone (no learning)",
-        choices=ALGORITHMS, read_only=True,
+        "cbhaql", "; ".join(f"{a}: {algorithms.BY_NAME[a].description}" for a in algorithms.GRAPH),
+        choices=algorithms.GRAPH, read_only=True,
     )  # fmt: skip
     seed: int = setting(0, "Run seed: the robot's Q initialisation and exploration streams", low=0, high=MAX_SEED, read_only=True)
     session: int = setting(0, "Session number, the second part of every stream's seed", low=0, high=1_000_000, read_only=True)
@@ -126,8 +122,7 @@ class RobotAgent:
     _FIELD = np.zeros(1, dtype=np.int64)
 
     def __init__(self, algorithm: str, robot: int, config: LearnerConfig, seed: int, session: int) -> None:
-        if algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+        self.spec = algorithms.get(algorithm, algorithms.GRAPH)
         if robot not in range(N_ATTACKERS):
             raise ValueError(f"robot {robot} is not an attacker (0..{N_ATTACKERS - 1})")
         self.algorithm = algorithm
@@ -136,16 +131,17 @@ class RobotAgent:
         self.seed = int(seed)
         self.session = int(session)
         self.learner: RobotLearner | None = None
-        if algorithm in LEARNING_ALGORITHMS:
+        if self.spec.learns:
             self.learner = RobotLearner(robot_tables(config, seed, [session], robot), robot)
-        self._heuristic = {"q": NoHeuristic(), "haql": RuleHeuristic()}.get(algorithm)
+        # A case-based heuristic's suggestion comes from the retrieval service, with the state.
+        self._heuristic = self.spec.provider() if self.spec.learns and not self.spec.needs_cases else None
         self.trials = 0  # trials finished (terminal update made), resumes included
         self.stats = TrialStats()
 
     @property
     def needs_cases(self) -> bool:
         """Whether each decision needs the retrieval service's suggestion first."""
-        return self.algorithm in CASE_ALGORITHMS
+        return self.spec.needs_cases
 
     @property
     def in_trial(self) -> bool:
@@ -160,7 +156,7 @@ class RobotAgent:
         cbr; ``-1``: none); the other algorithms ignore it.
         """
         robot, stats = self.robot, self.stats
-        if self.algorithm == "cbr":
+        if not self.spec.learns:  # cbr
             deciding = np.zeros((1, N_ATTACKERS), dtype=bool)
             deciding[0, robot] = True
             suggested = int(case_suggestion)

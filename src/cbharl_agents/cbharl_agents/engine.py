@@ -35,8 +35,8 @@ import numpy as np
 
 from cbharl_agents import heuristics
 from cbharl_agents import learner as learner_core
+from cbharl_agents.heuristics import CaseHeuristic
 from cbharl_agents.learner import LearnerConfig, RobotLearner
-from cbharl_cbr.tracker import TeamCaseTracker
 from cbharl_sim import soccer_kernel as kernel
 from cbharl_sim.compiled import njit
 from cbharl_sim.soccer import SoccerBatch
@@ -44,9 +44,10 @@ from cbharl_sim.vocabulary import N_ATTACKERS
 
 # Why the compiled loop stops for Python, per field.
 _EV_NONE, _EV_ENDED, _EV_NOISE, _EV_PYTHON, _EV_EXPLORE = 0, 1, 2, 3, 4
-#: How a field's learners decide (see :func:`play_phases`): no heuristic, the HAQL rule, the case
-#: tracker's suggestion (asked in Python), or the phase's team in Python.
-KIND_NONE, KIND_RULE, KIND_CASE, KIND_PYTHON = 0, 1, 2, 3
+#: How a field's learners decide (see :func:`play_phases`): by their heuristic provider's kind (no heuristic,
+#: the HAQL rule, the case tracker's suggestion asked in Python), or through the phase's team in Python.
+KIND_NONE, KIND_RULE, KIND_CASE = heuristics.NONE, heuristics.RULE, heuristics.CASES
+KIND_PYTHON = 3
 
 
 @njit
@@ -188,7 +189,7 @@ def play_phases(
     phases: Sequence[Phase],
     learners: Sequence[RobotLearner] | None = None,
     kind: np.ndarray | None = None,
-    tracker: TeamCaseTracker | None = None,
+    cases: CaseHeuristic | None = None,
     on_trials: Callable[[np.ndarray], None] | None = None,
 ) -> dict[str, Record]:
     """Play every field of ``batch`` through ``phases`` in order; the per-trial records by phase.
@@ -198,9 +199,9 @@ def play_phases(
     Python (see the module docstring), and starts its next phase as soon as it
     finishes one. With ``learners`` (the :class:`RobotLearner` pair the phases'
     :class:`~cbharl_agents.teams.LearningTeam` objects share), ``kind[i]`` says
-    how field ``i``'s learners decide (``KIND_*``; :data:`KIND_CASE` asks
-    ``tracker``, as the teams' :class:`~cbharl_agents.heuristics.CaseHeuristic`
-    does); :data:`KIND_PYTHON`, and every field without ``learners``, decides
+    how field ``i``'s learners decide (``KIND_*``, the kind of their heuristic
+    provider; :data:`KIND_CASE` fields ask ``cases``, the teams' provider);
+    :data:`KIND_PYTHON`, and every field without ``learners``, decides
     through the phase's team. ``on_trials(fields)`` is called with the fields
     whose trial ended.
     """
@@ -213,8 +214,8 @@ def play_phases(
         lp = learner_core.params(learners[0].tables.config)
         draw_block = learners[0].tables.draw_block
         kind = np.full(n, KIND_PYTHON) if kind is None else np.asarray(kind, dtype=np.int64)
-        if (kind == KIND_CASE).any() and tracker is None:
-            raise ValueError("fields of the case kind need the case tracker")
+        if (kind == KIND_CASE).any() and cases is None:
+            raise ValueError("fields of the case kind need the case-based heuristic")
     else:
         l0 = l1 = _no_learner()
         lp = learner_core.params(LearnerConfig())
@@ -262,10 +263,8 @@ def play_phases(
         if events & (1 << _EV_PYTHON):
             python = running[event[running] == _EV_PYTHON]
             case = python[by_case[python]]
-            if len(case):  # CaseHeuristic.suggest, both robots at once (the tracker allows it)
-                asking = np.zeros((n, N_ATTACKERS), dtype=bool)
-                asking[case] = s.must_decide[case]
-                suggestion[case] = tracker.suggest(obs, asking)[case]
+            if len(case):
+                suggestion[case] = cases.suggest_team(obs, case, s.must_decide[case])
                 ready[case] = True
             others = python[~by_case[python]]
             for p_index in np.unique(phase[others]) if len(others) else ():

@@ -122,7 +122,7 @@ from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.protocol import (
     BASELINES, CASE_LEARNING, LABELS, LEARNING, PRESETS, PRIMARY_READING, READING_LETTER, READING_POLICY, READING_TEXT,
     READINGS, ExperimentConfig, Job, baseline_trials_per_session, plan_jobs, resolve_workers, run_baseline, run_learning,
-    wrong_case_file,
+    job_case_file, wrong_case_file,
 )  # fmt: skip
 from cbharl_agents.report import (
     FIGURES, METRIC_LABELS, figures, jsonable, package_versions, summary_text, table4_csv, table4_markdown, ttest_csv,
@@ -195,8 +195,7 @@ def finish_run(
     run = curves.get("cbhaql_vs_haql", {}).get("first_run")
     horizon = None if run is None else run["end"]
     case_files = {"cbr_and_cbhaql": default_case_file()}
-    if "cbhaql_wrong" in config.algorithm_list():
-        case_files["cbhaql_wrong"] = wrong_case_file(config)
+    case_files |= {a: wrong_case_file(config) for a in config.algorithm_list() if job_case_file(config, [a]) is not None}
     result = {
         "config": config, "name": name, "out_dir": str(out_dir), "workers": workers, "raw": raw,
         "table4": table, "curve_tests": curves, "difference_tests": diffs, "claims": claims, "horizon": horizon,

@@ -12,6 +12,11 @@ suggests there (``pi_H(s)`` of equation 5), or -1 for none (H = 0):
   (Table 3), from a :class:`cbharl_cbr.tracker.TeamCaseTracker` shared by both
   robots of a field.
 
+Each provider has a kind (:data:`NONE`, :data:`RULE`, :data:`CASES`): the
+algorithms' records (:mod:`cbharl_agents.algorithms`) name it, and the
+experiment engine's compiled loop decides by it (the rule in compiled code, the
+cases from the tracker's answer).
+
 Pure Python + numpy + numba.
 """
 
@@ -21,6 +26,9 @@ import numpy as np
 
 from cbharl_sim.compiled import njit
 from cbharl_sim.scripted import holder_play
+
+#: The providers' kinds.
+NONE, RULE, CASES = 0, 1, 2
 
 
 @njit
@@ -37,12 +45,16 @@ def rule_suggestion(ball, holder, attack_direction, i, robot):
 class NoHeuristic:
     """Q-learning: never a suggestion."""
 
+    kind = NONE
+
     def suggest(self, obs, robot: int, fields: np.ndarray) -> np.ndarray:
         return np.full(len(fields), -1, dtype=np.int64)
 
 
 class RuleHeuristic:
     """HAQL: whenever holding the ball, dribble to the goal and shoot when within range."""
+
+    kind = RULE
 
     def suggest(self, obs, robot: int, fields: np.ndarray) -> np.ndarray:
         ball, holder, direction = np.asarray(obs.ball), np.asarray(obs.holder), np.asarray(obs.attack_direction)
@@ -52,10 +64,27 @@ class RuleHeuristic:
 class CaseHeuristic:
     """CB-HAQL: the robot's next action in the team's active case (one per decision)."""
 
+    kind = CASES
+
     def __init__(self, tracker) -> None:
         self.tracker = tracker
 
     def suggest(self, obs, robot: int, fields: np.ndarray) -> np.ndarray:
+        deciding = np.zeros((len(fields), 2), dtype=bool)
+        deciding[:, robot] = True
+        return self.suggest_team(obs, fields, deciding)[:, robot]
+
+    def suggest_team(self, obs, fields: np.ndarray, deciding: np.ndarray) -> np.ndarray:
+        """Both robots at once, ``(len(fields), 2)``, for the robots ``deciding`` (the tracker allows it)."""
         asking = np.zeros((len(obs.ball), 2), dtype=bool)
-        asking[fields, robot] = True
-        return self.tracker.suggest(obs, asking)[fields, robot]
+        asking[fields] = deciding
+        return self.tracker.suggest(obs, asking)[fields]
+
+
+def provider(kind: int, tracker=None):
+    """A provider of ``kind`` (``tracker``: the team's case tracker, which :data:`CASES` needs)."""
+    if kind == CASES:
+        if tracker is None:
+            raise ValueError("the case-based heuristic needs the team's case tracker")
+        return CaseHeuristic(tracker)
+    return {NONE: NoHeuristic, RULE: RuleHeuristic}[kind]()

@@ -19,11 +19,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from cbharl_agents import algorithms as registry
 from cbharl_agents import learner as learner_core
-from cbharl_agents.engine import KIND_CASE, KIND_NONE, KIND_PYTHON, KIND_RULE, Phase, Record, play_phases
-from cbharl_agents.heuristics import CaseHeuristic, NoHeuristic, RuleHeuristic
+from cbharl_agents.engine import KIND_PYTHON, Phase, Record, play_phases
+from cbharl_agents.heuristics import NONE, CaseHeuristic, NoHeuristic
 from cbharl_agents.learner import LearnerConfig, RobotLearner
-from cbharl_agents.teams import CBRTeam, LearningTeam, RandomTeam, RuleTeam, robot_tables
+from cbharl_agents.teams import LearningTeam, make_team, robot_tables
 from cbharl_cbr.casebase import WRONG_CASE_FILE_NAME, default_case_file, load_case_base
 from cbharl_cbr.retrieval import Retriever
 from cbharl_cbr.tracker import TeamCaseTracker
@@ -33,9 +34,9 @@ from cbharl_sim.settings import setting, validate
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ATTACKERS
 
-LEARNING = ("q", "haql", "cbhaql", "cbhaql_wrong")
-CASE_LEARNING = ("cbhaql", "cbhaql_wrong")  # the CB-HAQL fields (a case tracker each job)
-BASELINES = ("cbr", "random", "rule")
+LEARNING = registry.LEARNING
+CASE_LEARNING = tuple(a for a in LEARNING if registry.BY_NAME[a].needs_cases)  # a case tracker each job
+BASELINES = registry.BASELINES
 READINGS = ("greedy", "trained", "exploit")
 PRIMARY_READING = "trained"
 READING_LETTER = {"greedy": "A", "trained": "B", "exploit": "C"}
@@ -44,22 +45,12 @@ READING_POLICY = {
     "trained": learner_core.POLICY_EQUATION_4,
     "exploit": learner_core.POLICY_EXPLOIT,
 }
-LABELS = {
-    "q": "Q-learning",
-    "haql": "HAQL",
-    "cbhaql": "CB-HAQL",
-    "cbhaql_wrong": "CB-HAQL wrong cases",
-    "cbr": "CBR",
-    "random": "random policy",
-    "rule": "HAQL rule alone",
-}
+LABELS = registry.LABELS
 READING_TEXT = {
     "greedy": "greedy on Q (no heuristic, no exploration, table frozen)",
     "trained": "as trained (equation 4: heuristic on, exploration 0.2, table frozen): primary",
     "exploit": "equation 4 without exploration (heuristic on, table frozen)",
 }
-#: How each learning algorithm's fields decide in the engine's compiled loop.
-KIND_OF_ALGORITHM = {"q": KIND_NONE, "haql": KIND_RULE, "cbhaql": KIND_CASE, "cbhaql_wrong": KIND_CASE}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +67,8 @@ class ExperimentConfig:
     )
     algorithms: str = setting(
         "q,haql,cbhaql,cbhaql_wrong",
-        "Learning algorithms to train, comma-separated (of q, haql, cbhaql, cbhaql_wrong: CB-HAQL on wrong_case_file)",
+        f"Learning algorithms to train, comma-separated (of {', '.join(LEARNING)}; those on the wrong case base read "
+        "wrong_case_file)",
     )
     wrong_case_file: str = setting(
         "", "Case file of cbhaql_wrong (empty: the shipped wrong case base, cases-wrong.yaml, made by tools/make_wrong_cases.py)"
@@ -115,15 +107,9 @@ class MixedHeuristic:
     """The heuristic of each field's algorithm, for one team over fields of several algorithms."""
 
     def __init__(self, algorithm_of_field: Sequence[str], tracker: TeamCaseTracker | None) -> None:
-        kinds = np.asarray(algorithm_of_field)
-        by_case = np.isin(kinds, CASE_LEARNING)
-        if by_case.any() and tracker is None:
-            raise ValueError("CB-HAQL fields need a case tracker")
-        self._groups = [
-            (mask, provider)
-            for mask, provider in ((kinds == "haql", RuleHeuristic()), (by_case, CaseHeuristic(tracker)))
-            if mask.any()
-        ]
+        kinds = np.array([registry.BY_NAME[a].heuristic for a in algorithm_of_field])
+        providers = {registry.BY_NAME[a].heuristic: registry.BY_NAME[a].provider(tracker) for a in algorithm_of_field}
+        self._groups = [(kinds == kind, provider) for kind, provider in providers.items() if kind != NONE]
 
     def suggest(self, obs, robot: int, fields: np.ndarray) -> np.ndarray:
         out = NoHeuristic().suggest(obs, robot, fields)
@@ -222,7 +208,7 @@ def run_learning(
     tracker = None
     if set(CASE_LEARNING) & set(algorithms):
         if len(set(CASE_LEARNING) & set(algorithms)) > 1:
-            raise ValueError("cbhaql and cbhaql_wrong use different case bases: run them in separate batches")
+            raise ValueError(f"{', '.join(CASE_LEARNING)} use different case bases: run them in separate batches")
         tracker = TeamCaseTracker(retriever if retriever is not None else Retriever(load_case_base()), n)
     heuristic = MixedHeuristic(algorithm_of_field, tracker)
 
@@ -237,8 +223,9 @@ def run_learning(
         Phase(reading, full(config.evaluation_trials), team(False, READING_POLICY[reading]), policy=READING_POLICY[reading])
         for reading in READINGS
     ]
-    kind = np.array([KIND_OF_ALGORITHM[a] if compiled else KIND_PYTHON for a in algorithm_of_field])
-    records = play_phases(batch, phases, learners, kind, tracker, _reporter(np.array(algorithm_of_field), report))
+    kind = np.array([registry.BY_NAME[a].heuristic if compiled else KIND_PYTHON for a in algorithm_of_field])
+    cases = CaseHeuristic(tracker) if tracker is not None else None
+    records = play_phases(batch, phases, learners, kind, cases, _reporter(np.array(algorithm_of_field), report))
     return {"records": records, "algorithm": algorithm_of_field, "session": session_of_field, "learners": learners}
 
 
@@ -261,21 +248,22 @@ def run_baseline(
 
 def baseline_team(name: str, run_seed: int, sessions: Sequence[int], retriever: Retriever | None = None):
     """The team of baseline ``name`` (cbr, random, rule) on one field per session."""
-    if name == "cbr":
-        return CBRTeam(TeamCaseTracker(retriever if retriever is not None else Retriever(load_case_base()), len(sessions)))
-    if name == "random":
-        return RandomTeam(
-            [[seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, r)) for r in range(N_ATTACKERS)]
-             for s in sessions]  # fmt: skip
-        )
-    if name == "rule":
-        return RuleTeam()
-    raise ValueError(f"unknown baseline {name!r}; known: {', '.join(BASELINES)}")
+    registry.get(name, BASELINES)
+    needs_cases = registry.BY_NAME[name].needs_cases
+    return make_team(name, run_seed, sessions, retriever=retriever or (Retriever(load_case_base()) if needs_cases else None))
 
 
 def wrong_case_file(config: ExperimentConfig) -> pathlib.Path:
-    """The case file of ``cbhaql_wrong``: the config's, else the shipped wrong case base."""
+    """The case file of the algorithms on the wrong case base: the config's, else the shipped wrong case base."""
     return pathlib.Path(config.wrong_case_file) if config.wrong_case_file else default_case_file(WRONG_CASE_FILE_NAME)
+
+
+def job_case_file(config: ExperimentConfig, algorithms: Sequence[str]) -> pathlib.Path | None:
+    """The case file of a job of ``algorithms`` (one case base a job): the wrong one, or None for the shipped one."""
+    wrong = [registry.BY_NAME[a].cases == registry.CASES_WRONG for a in algorithms]
+    if any(wrong) and not all(wrong):
+        raise ValueError(f"algorithms {', '.join(algorithms)} use different case bases: run them in separate jobs")
+    return wrong_case_file(config) if any(wrong) else None
 
 
 def resolve_workers(config: ExperimentConfig) -> int:

@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from cbharl_agents import algorithms as registry
 from cbharl_agents.analysis import METRIC_OUTCOMES, METRICS, PAPER_HORIZON, PAPER_TABLE4
 from cbharl_agents.curves import moving_average
 from cbharl_agents.protocol import (
@@ -129,7 +130,7 @@ def figures(raw: dict, config: ExperimentConfig, table: dict) -> dict[str, bytes
     matplotlib.use("Agg")
     from matplotlib import pyplot as plt
 
-    colours = {"q": "tab:red", "haql": "tab:blue", "cbhaql": "tab:green", "cbhaql_wrong": "tab:olive", "cbr": "black"}
+    colours = {a.name: a.colour for a in registry.REGISTRY}
     out = {}
     x = np.arange(1, config.trials + 1)
     for filename, (metric, ylabel, fig_name) in FIGURES.items():

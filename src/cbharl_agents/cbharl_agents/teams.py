@@ -8,8 +8,9 @@ chooses; at a trial's terminal state each robot makes its terminal update. :func
 a team on a :class:`~cbharl_sim.soccer.SoccerBatch`: the experiment engine and
 the lockstep-equivalence test both use it.
 
-Algorithms (:data:`ALGORITHMS`): ``q``, ``haql``, ``cbhaql`` (one learner, three
-heuristic providers) and ``cbr`` (the CBR-alone team); and the experiment's two
+Algorithms (:mod:`cbharl_agents.algorithms`): the learners ``q``, ``haql``,
+``cbhaql`` (one :class:`LearningTeam`, their records' heuristic providers) and
+the teams that do not learn: ``cbr`` (:class:`CBRTeam`) and the experiment's two
 baselines the paper does not have, :class:`RandomTeam` and :class:`RuleTeam`.
 Pure Python + numpy.
 """
@@ -20,8 +21,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from cbharl_agents import encoder
-from cbharl_agents.heuristics import CaseHeuristic, NoHeuristic, RuleHeuristic
+from cbharl_agents import algorithms, encoder
 from cbharl_agents.learner import POLICY_EQUATION_4, POLICY_GREEDY, LearnerConfig, QTables, RobotLearner
 from cbharl_cbr.policy import cbr_actions
 from cbharl_cbr.retrieval import Retriever
@@ -29,10 +29,6 @@ from cbharl_cbr.tracker import TeamCaseTracker
 from cbharl_sim import availability, scripted, seeding
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, RULE_KICK_DISTANCE
-
-ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
-LEARNING_ALGORITHMS = ("q", "haql", "cbhaql")
-
 
 def robot_tables(config: LearnerConfig, run_seed: int, sessions: Sequence[int], robot: int) -> QTables:
     """The Q-tables of one robot, one per session, each from its session's own streams."""
@@ -134,20 +130,30 @@ def make_team(
     learner_config: LearnerConfig = LearnerConfig(),
     retriever: Retriever | None = None,
 ):
-    """The team of ``algorithm`` on ``len(sessions)`` fields (``retriever`` for cbhaql and cbr)."""
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"algorithm {algorithm!r} is not one of {', '.join(ALGORITHMS)}")
-    if algorithm in ("cbhaql", "cbr") and retriever is None:
+    """The team of ``algorithm`` (a record of :mod:`cbharl_agents.algorithms`) on ``len(sessions)`` fields
+    (``retriever``: the case base of an algorithm that needs cases)."""
+    spec = algorithms.get(algorithm)
+    if spec.needs_cases and retriever is None:
         raise ValueError(f"algorithm {algorithm!r} needs a case retriever")
-    tracker = TeamCaseTracker(retriever, len(sessions)) if algorithm in ("cbhaql", "cbr") else None
-    if algorithm == "cbr":
-        return CBRTeam(tracker)
-    heuristic = {"q": NoHeuristic(), "haql": RuleHeuristic(), "cbhaql": CaseHeuristic(tracker)}[algorithm]
+    tracker = TeamCaseTracker(retriever, len(sessions)) if spec.needs_cases else None
+    if not spec.learns:
+        return _baseline_team(algorithm, run_seed, sessions, tracker)
     learners = [
         RobotLearner(robot_tables(learner_config, run_seed, sessions, robot), robot)
         for robot in range(N_ATTACKERS)
     ]
-    return LearningTeam(heuristic, learners, tracker)
+    return LearningTeam(spec.provider(tracker), learners, tracker)
+
+
+def _baseline_team(name: str, run_seed: int, sessions: Sequence[int], tracker: TeamCaseTracker | None):
+    if name == "cbr":
+        return CBRTeam(tracker)
+    if name == "random":
+        return RandomTeam(
+            [[seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, r)) for r in range(N_ATTACKERS)]
+             for s in sessions]  # fmt: skip
+        )
+    return RuleTeam()
 
 
 UNTIL_DECISION = 2**31 - 1  # ticks: no limit (a trial's time limit ends it)

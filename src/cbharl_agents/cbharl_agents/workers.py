@@ -23,7 +23,7 @@ from cbharl_agents import learner as learner_core
 from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.protocol import (
     BASELINES, LABELS, READINGS, ExperimentConfig, Job, baseline_trials_per_session, plan_jobs, resolve_workers,
-    run_baseline, run_learning, wrong_case_file,
+    job_case_file, run_baseline, run_learning,
 )  # fmt: skip
 from cbharl_cbr.casebase import load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
@@ -62,7 +62,7 @@ def run_task(task: Task) -> dict:
                 pending.clear()
                 last[0] = time.monotonic()
 
-    case_file = wrong_case_file(task.config) if job.algorithms == ("cbhaql_wrong",) else None
+    case_file = job_case_file(task.config, job.algorithms)
     retriever = Retriever(load_case_base(case_file), task.retrieval_config)
     out = {"job": dataclasses.asdict(job), "pid": os.getpid()}
     if job.algorithms == BASELINES:

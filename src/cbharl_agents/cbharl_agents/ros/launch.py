@@ -65,12 +65,11 @@ import time
 
 import numpy as np
 
-from cbharl_agents import checkpoint
-from cbharl_agents.agent import CASE_ALGORITHMS, LearnerNodeSettings
+from cbharl_agents import algorithms, checkpoint
+from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.curves import moving_average
 from cbharl_sim.files import atomic_write, atomic_write_text, git_commit
 from cbharl_agents.learner import LearnerConfig
-from cbharl_agents.teams import ALGORITHMS, LEARNING_ALGORITHMS
 from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings
 from cbharl_sim import ros_env
 from cbharl_sim.config import NodeSettings, SimConfig, SimulatorSettings
@@ -195,7 +194,7 @@ def absolute_names() -> list[str]:
 def node_names(namespace: str, algorithm: str) -> list[str]:
     """The fully qualified names of the nodes of a graph (the launcher's own included)."""
     ns = graph_namespace(namespace)
-    names = [f"{ns}/launcher", f"{ns}/simulator"] + ([f"{ns}/retrieval"] if algorithm in CASE_ALGORITHMS else [])
+    names = [f"{ns}/launcher", f"{ns}/simulator"] + ([f"{ns}/retrieval"] if algorithm in algorithms.GRAPH_CASES else [])
     return names + [f"{ns}/{ROBOT_NAMES[r]}/learner" for r in range(N_ATTACKERS)]
 
 
@@ -384,7 +383,7 @@ class Launcher:
         if a.compose:
             sim["start_paused"] = True  # every node starts at once: the simulator waits for the resume
         specs = [NodeSpec("simulator", "cbharl_sim.ros.simulator_node", ns, sim, list(a.sim_params))]
-        if a.algorithm in CASE_ALGORITHMS:
+        if a.algorithm in algorithms.GRAPH_CASES:
             retrieval = {"executor": a.executor} | ({"case_file": a.case_file} if a.case_file else {})
             specs.append(NodeSpec("retrieval", "cbharl_cbr.ros.retrieval_node", ns, retrieval, list(a.retrieval_params)))
         for r in range(N_ATTACKERS):
@@ -579,7 +578,7 @@ class Launcher:
         robot = self.learner_robot(child)
         self.respawned_at[robot].append(len(self.rows))
         learned = self.learned(robot)
-        if self.args.algorithm not in LEARNING_ALGORITHMS:
+        if self.args.algorithm not in algorithms.GRAPH_LEARNING:
             child.spec.params["resume"] = False
             return "it learns nothing, nothing to resume"
         trials, why = self.checkpoint_trials(robot)
@@ -597,7 +596,7 @@ class Launcher:
 
     def check_final_checkpoints(self) -> None:
         """After the stop: each learner's checkpoint holds what it last reported learning, or the run says why not."""
-        if self.args.algorithm not in LEARNING_ALGORITHMS:
+        if self.args.algorithm not in algorithms.GRAPH_LEARNING:
             return
         for robot in range(N_ATTACKERS):
             name = f"learner_{ROBOT_NAMES[robot]}"
@@ -1038,7 +1037,7 @@ class Launcher:
         if self.curve is not None and write("learning_curve.png", self.curve):
             files["learning_curve"] = "learning_curve.png"
         counts = collections.Counter(outcome_name(o) for o in self.outcomes)
-        learner1, case = f"learner_{ROBOT_NAMES[0]}", a.algorithm in CASE_ALGORITHMS
+        learner1, case = f"learner_{ROBOT_NAMES[0]}", a.algorithm in algorithms.GRAPH_CASES
         run = {
             "command": [sys.executable, "-m", "cbharl_agents.ros.launch", *sys.argv[1:]],
             "algorithm": a.algorithm,
@@ -1142,10 +1141,10 @@ def parse_args(argv: list[str] | None) -> LaunchSettings:
         args = build(LaunchSettings, given)
     except SettingError as err:  # add_options checked every value: only a bug gets here
         parser_.error(str(err))
-    if args.algorithm not in CASE_ALGORITHMS:
+    if args.algorithm not in algorithms.GRAPH_CASES:
         for option, value in (("--case-file", args.case_file), ("--retrieval-params", args.retrieval_params)):
             if value:
-                parser_.error(f"{option} is for the retrieval service, which only {' and '.join(CASE_ALGORITHMS)} use, "
+                parser_.error(f"{option} is for the retrieval service, which only {' and '.join(algorithms.GRAPH_CASES)} use, "
                               f"not --algorithm {args.algorithm}")  # fmt: skip
     for option, path in [("--case-file", args.case_file)] if args.case_file else []:
         try:
