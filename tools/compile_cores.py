@@ -25,7 +25,7 @@ for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):  # fall back to th
 
 import numpy as np  # noqa: E402
 
-from cbharl_agents import experiment, teams  # noqa: E402
+from cbharl_agents import algorithms, experiment, teams  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
 from cbharl_sim import compiled  # noqa: E402
@@ -39,7 +39,7 @@ def main() -> int:
     config = experiment.ExperimentConfig(sessions=2, trials=3, evaluation_trials=1, cbr_trials=2, workers=1, window=2)
     experiment.run_sessions(config, progress=False)
     retriever = Retriever(load_case_base())
-    for algorithm in teams.ALGORITHMS:
+    for algorithm in algorithms.GRAPH:
         teams.play(SoccerBatch(SimConfig(), 0, [0]), teams.make_team(algorithm, 0, [0], retriever=retriever), 2)
     lockstep = SoccerBatch(SimConfig(), 0, [0])  # the lockstep simulator node's run between decisions
     lockstep.reset()

@@ -47,7 +47,7 @@ REPO = pathlib.Path(__file__).resolve().parents[1]
 for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
     sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
-from cbharl_agents import encoder, protocol, teams  # noqa: E402
+from cbharl_agents import algorithms, encoder, protocol, teams  # noqa: E402
 from cbharl_agents.learner import POLICY_EQUATION_4  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
@@ -185,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     commands = parser.add_subparsers(dest="command", required=True)
     kick = commands.add_parser("kick-values", help="the trained tables' values of shooting and of keeping the ball")
-    kick.add_argument("--algorithm", choices=teams.LEARNING_ALGORITHMS, default="q")
+    kick.add_argument("--algorithm", choices=algorithms.GRAPH_LEARNING, default="q")
     kick.add_argument("--sessions", type=int, default=10)
     kick.add_argument("--trials", type=int, default=1000)
     kick.add_argument("--evaluation", type=int, default=100)

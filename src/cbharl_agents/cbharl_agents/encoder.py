@@ -4,7 +4,7 @@ The paper does not publish its state encoding (domain notes, "Learning"). Everyt
 is read in the *attack frame* (the field turned so that the attacked goal is at
 +x), so one table serves both attack directions.
 
-Design (round 2, decided before any learning row was looked at, then frozen). The
+Design (decided before any learning row was looked at, then frozen). The
 criterion is the paper's protocol: a table must be *learnable in 1000 trials*, so
 most visited (state, action) pairs get tens of updates. The first encoding (ball
 in 18 cells, each attacker in 9, possession, defender: 13,122 states) failed it:

@@ -31,7 +31,7 @@ Action space
     FREE_FARTHER   GET_BALL, WAIT, SUPPORT
     ============== ==========================================================
 
-    What the idle actions mean (decided from soccer sense, round 2): WAIT and
+    What the idle actions mean (decided from soccer sense): WAIT and
     SUPPORT are the moves of the attacker *off* the ball. The holder must play
     the ball (the 2005 rules forbid holding it without playing it). A free ball
     is the business of the attacker nearer to where it will be in 1 s: that one
@@ -104,42 +104,14 @@ Opponents
     its ERS-7 figures (``kick_speed``, ``kick_speed_noise``,
     ``kick_angle_noise``), aimed as a defender clears: away from its goal and
     towards the nearer touch line, ``clear_angle`` (45 degrees) off straight
-    back; a ball exactly on the field's axis goes to a random side. Why: the
-    defender is an AIBO like the attackers, and a defender under pressure
-    plays the ball wide and up the field, never across its own goal; the
-    bisector of "away from the goal" and "to the touch line" is that
-    clearance with no further parameter. The paper's section 6 explains
-    CBR's fewer balls out by "the defender had less opportunities to take the
-    ball and kick it out of the field": taking the ball usually means kicking
-    it out. (Rules v2-v4 pushed the ball back into play at a calibrated
-    1.23 m/s, about 1.5 m of roll, so a bounce off the defender helped the
-    attackers.) The rules count each trial's clearances and defender touches
+    back; a ball exactly on the field's axis goes to a random side. The rules
+    count each trial's clearances and defender touches
     (``FieldArrays.clearances``, ``defender_touches``, ``cleared_last``) for
     ``tools/diagnose.py defender``.
     ``defender_on_field = false`` (tests and baselines only) parks the defender
     beyond the carpet (``DEFENDER_OFF_FIELD``), where it touches nothing.
-
-    Why the defender goes home rather than along its region's boundary (the
-    domain notes' first reading of the paper's "remains in the boundary of its
-    home region"): a defender that shadows the ball along the near edge of its
-    region is a wall no play gets through. Measured with the CBR-alone team
-    over 300 trials: 72% of trials out, 1% goals; the best of 189 settings of
-    the noise and opponent parameters stayed 29 points from the paper's CBR
-    row (goal 11, out 48 %). We
-    read the paper's sentence as "stays within its home region", a zone
-    defender, which the paper's CBR row (78% of trials reach the goal line or
-    the goalie) needs.
-
-    Why the goalie's sideways tracking is a calibrated parameter (round 2): with
-    KICK_TO_GOAL aimed at the goal's centre (the AIBO kick) a goalie that always
-    stands on the ball's line to the goal centre is in the way of every shot but
-    the noisiest: with the easiest opponents the search's box allows, CBR alone
-    scored 14.8 % and was blocked 61 % (500 trials), far from the row (35, 38).
-    The paper's goalie "remains in the boundary of its home region, facing the
-    ball"; how far it shifts along that boundary is not said, so it became
-    ``goalie_tracking`` (0: stays in front of the goal's centre, 1: on the
-    ball's line), searched by the calibration with the other opponent
-    parameters.
+    Why the opponents play so (the clearance, the zone defender, the goalie's
+    calibrated tracking) and the rules' versions: ``docs/simulator.md``.
 
 Physics
     Fixed time step ``dt``; robots are discs that cannot overlap (attackers give
@@ -179,23 +151,6 @@ Randomness
     drawn ahead in blocks; ``START_POSITIONS`` at each reset. A field's
     trajectory therefore depends only on its seed and its commands, whatever the
     batch it runs in.
-
-Version history
-    v1: first version (8 macro-actions, masked finished fields).
-    v2: the defender goes home when the ball is outside its region; opponents'
-        reaction time (the calibration, ``tools/calibrate.py``).
-    v3 (round 2): available actions; KICK_TO_GOAL aims at the goal's centre with
-        the ERS-7 power kick's figures; the defender can be taken off;
-        calibration 2.
-    v4: GET_BALL does not reach a ball running away faster than the robot walks
-        or passing through it (a robbed attacker used to win the defender's
-        clearance back at its feet on its next tick: scrums to the time limit);
-        a holder within reach of its aim point (in the goal mouth) kicks along
-        its heading (it used to turn back and forth around the point until the
-        time limit); calibration 3.
-    v5: the defender's clearance is an AIBO kick away from its goal towards the
-        nearer touch line (``clear_speed``, ``clear_side_angle`` and
-        ``clear_angle_noise`` are gone); calibration 4.
 """
 
 from __future__ import annotations

@@ -74,7 +74,7 @@ N_POSSESSIONS = len(Possession)
 #: (paper, equation 2: a random action is "chosen among those available in state s").
 #: The greedy and the random choice, the heuristics' suggestions, the cases' steps
 #: and the max of the Q update all range over these; the simulator refuses a
-#: command outside them. Soccer sense, decided (round 2): the holder plays the
+#: command outside them. Soccer sense, decided: the holder plays the
 #: ball (a robot may not hold it without playing it: the 2005 rules limit ball
 #: holding); a free ball is the nearer attacker's to get, so only the farther
 #: one may stay off it (WAIT, SUPPORT), and the nearer one may wait only for a
