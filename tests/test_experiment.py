@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 
 import numpy as np
 import pytest
@@ -111,7 +112,9 @@ def test_same_seed_same_results_any_workers():
 
 
 def test_small_preset_writes_every_file(tmp_path, capsys):
+    started = time.perf_counter()
     assert cli_main(["--preset", "small", "--results-dir", str(tmp_path), "--no-progress", "--workers", "2"]) == 0
+    elapsed = time.perf_counter() - started
     out = tmp_path / "experiment-small"
     meta = json.loads((out / "experiment.json").read_text())
     for name in meta["files"]:
@@ -122,7 +125,9 @@ def test_small_preset_writes_every_file(tmp_path, capsys):
             image.verify()
     assert meta["config"] == dataclasses.asdict(dataclasses.replace(ex.PRESETS["small"], workers=2))
     assert meta["seeds"]["run_seed"] == ex.PRESETS["small"].seed
-    assert meta["git_commit"].split("+")[0] and meta["wall_seconds"] > 0
+    assert meta["git_commit"].split("+")[0]
+    # The recorded wall time is the run's: within the call, and what the summary printed.
+    assert 0 < meta["wall_seconds"] <= elapsed
     assert {"numpy", "scipy", "numba", "matplotlib"} <= set(meta["packages"])
     with np.load(out / "outcomes.npz") as npz:
         small = ex.PRESETS["small"]
@@ -135,7 +140,7 @@ def test_small_preset_writes_every_file(tmp_path, capsys):
     csv = (out / "table4.csv").read_text().splitlines()
     assert len(csv) == 1 + len(ex.READINGS) * (len(small.algorithm_list()) + len(ex.BASELINES)) and csv[0].startswith("reading,approach,trials,goal")
     printed = capsys.readouterr().out
-    assert "Table 4, reading A" in printed and "horizon" in printed and "Wall time" in printed
+    assert "Table 4, reading A" in printed and "horizon" in printed and f"Wall time {meta['wall_seconds']:.1f} s" in printed
     assert "states visited" in printed and set(meta["visits"]) == set(small.algorithm_list())
     assert all(0 < v["visited_states"] <= v["states"] and v["updates_per_visited_pair"] > 0 for v in meta["visits"].values())
     assert "CB-HAQL with wrong cases reaches HAQL's level" in printed

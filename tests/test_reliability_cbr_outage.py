@@ -14,8 +14,8 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
-import time
 
 import pytest
 from cbharl_msgs.msg import FieldState, LearningStats, TrialResult
@@ -32,6 +32,8 @@ pytestmark = pytest.mark.graph
 SEED = 4
 RETRIEVAL_TIMEOUT = LearnerNodeSettings().retrieval_timeout  # [s] the learners' default, 0.05
 DEADLINE = 120.0  # [s] for each awaited event (a loaded two-core machine)
+#: rcutils' default log line, "[WARN] [<seconds>.<nanoseconds>] [<logger>]: <message>", of the throttled warning.
+WARNING_STAMP = re.compile(r"\[WARN\] \[(\d+\.\d+)\] \[[^\]]*\]: [^\n]*deciding without a case")
 
 
 @pytest.fixture
@@ -60,7 +62,6 @@ def test_realtime_learners_decide_without_cases_within_the_timeout_and_use_cases
     spawn(*simulator_argv("mode:=realtime", "rate_hz:=400.0", "markers_hz:=0.0", f"seed:={SEED}"))
     service = spawn(*node_argv(RETRIEVAL))
     players = learners(spawn, "realtime")
-    players_started = time.monotonic()
     states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
     diagnostics = probe.record(DiagnosticArray, graph.DIAGNOSTICS, graph.DIAGNOSTICS_QOS)
     stats = record_stats(probe)
@@ -97,10 +98,12 @@ def test_realtime_learners_decide_without_cases_within_the_timeout_and_use_cases
                      "both learners to use cases again")  # fmt: skip
     for player in players:
         output = stop(player)
-        warnings = output.count("deciding without a case")
-        # Throttled (unthrottled, every one of the hundreds of decisions without a case would warn); a late answer
-        # on a loaded machine before the outage may warn too, so the bound counts the learner's whole run.
-        assert 1 <= warnings <= 2 + (time.monotonic() - players_started) / WARNING_THROTTLE, output[-2000:]
+        # Throttled: no two warnings within WARNING_THROTTLE of each other by the log's own stamps (unthrottled,
+        # every one of the hundreds of decisions without a case would warn, a few ms apart). Half the period allows
+        # for a warning's stamp lagging its throttle clock on a loaded machine.
+        stamps = [float(t) for t in WARNING_STAMP.findall(output)]
+        assert stamps, output[-2000:]
+        assert all(b - a >= WARNING_THROTTLE / 2 for a, b in zip(stamps, stamps[1:])), stamps
         assert "answers again: deciding with cases" in output
 
 
