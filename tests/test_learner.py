@@ -184,6 +184,7 @@ def test_evaluation_decisions_leave_the_table_and_greedy_ones_the_draws():
     batch = SoccerBatch(SimConfig(), 0, [0, 1])
     batch.reset()
     obs = batch.s.observation()
+    obs.ball[:] = obs.pos[:, 1]  # the ball at my teammate's feet: I may GET_BALL, WAIT or SUPPORT
     learner = RobotLearner(tables(n=2, n_states=encoder.N_STATES), 0)
     fields = np.array([0, 1])
     learner.decide(obs, fields, np.array([-1, -1]))  # a pending decision, which learning would update
@@ -195,12 +196,13 @@ def test_evaluation_decisions_leave_the_table_and_greedy_ones_the_draws():
     assert np.array_equal(learner.tables.q, q) and np.array_equal(learner.tables.draw_cursor, cursor)
     assert np.array_equal(learner.pending_state, states) and np.array_equal(learner.pending_action, greedy)
     assert np.array_equal(learner.return_at_decision, obs.trial_return)
-    exploit = learner.decide(obs, fields, np.array([Action.SUPPORT, -1]), learning=False, policy=POLICY_EXPLOIT)
+    # An available action the greedy choice does not take: without exploration the suggestion wins.
+    suggestion = next(int(a) for a in np.flatnonzero(available[0]) if a != greedy[0])
+    exploit = learner.decide(obs, fields, np.array([suggestion, -1]), learning=False, policy=POLICY_EXPLOIT)
+    assert exploit[0] == suggestion and exploit[1] == greedy[1]
     assert np.array_equal(learner.tables.draw_cursor, cursor)  # no exploration: no draws
     learner.decide(obs, fields, np.array([Action.GET_BALL, -1]), learning=False)  # as trained: draws, no update
     assert np.array_equal(learner.tables.q, q) and np.array_equal(learner.tables.draw_cursor, cursor + 1)
-    if availability.is_available(availability.masks(obs, 0)[0], int(Action.SUPPORT)):
-        assert exploit[0] == Action.SUPPORT  # the suggestion wins without exploration
 
 
 def test_decisions_draw_the_tables_stream_across_blocks():
