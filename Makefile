@@ -34,6 +34,8 @@ BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name
 # docs/*.md) are made from, and the pages themselves: an edit of one re-runs the checks that they
 # are current, not colcon. (ExperimentConfig's module: experiment.py or an experiment package.)
 GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/make_wrong_cases.py tools/gen_settings_docs.py \
+	tools/gen_graph_diagram.py src/cbharl_sim/cbharl_sim/ros/graph.py src/cbharl_agents/cbharl_agents/algorithms.py \
+	src/cbharl_agents/cbharl_agents/protocol.py README.md \
 	src/cbharl_sim/cbharl_sim/vocabulary.py src/cbharl_sim/cbharl_sim/settings.py src/cbharl_sim/cbharl_sim/config.py \
 	src/cbharl_cbr/cbharl_cbr/retrieval.py src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py \
 	$(wildcard src/cbharl_agents/cbharl_agents/experiment*.py src/cbharl_agents/cbharl_agents/experiment/*.py) \
@@ -63,6 +65,7 @@ $(STAMP_GENERATED): $(STAMP_REQUIREMENTS) $(GENERATOR_INPUTS) $(BUILD_INPUTS)
 	$(PY) tools/gen_params_yaml.py --check
 	$(PY) tools/make_wrong_cases.py --check
 	$(PY) tools/gen_settings_docs.py --check
+	$(PY) tools/gen_graph_diagram.py --check
 	touch $@
 
 define colcon_build

@@ -114,3 +114,38 @@ def robot_namespace(robot_name: str, graph_namespace: str = "") -> str:
         raise ValueError(f"robot name {robot_name!r} must be one non-empty name without '/'")
     parts = [part for part in graph_namespace.split("/") if part]
     return "/" + "/".join([*parts, robot_name])
+
+
+#: How a node uses a name in :func:`wiring`.
+PUBLISHES, SUBSCRIBES, SERVES, CALLS = "publishes", "subscribes", "serves", "calls"
+ATTACKER_NAMES = ("attacker1", "attacker2")
+
+
+def wiring(cases: bool = True) -> list[tuple[str, str, str]]:
+    """The graph ``cbharl-launch`` starts (no namespace), as ``(node, how, name)`` with absolute names.
+
+    ``cases``: an algorithm that asks the retrieval service (``cbhaql``, ``cbr``). Parameter services,
+    ``/rosout`` and ``/parameter_events`` are left out (every node has them). README's picture of the
+    graph is drawn from this (``tools/gen_graph_diagram.py``) and ``tests/test_graph_wiring.py`` checks
+    it against a running graph, so the two cannot drift apart.
+    """
+    sim = f"/{SIMULATOR_NODE}"
+    edges = [(sim, PUBLISHES, name) for name in (FIELD_STATE, TRIAL_RESULT, CLOCK, FIELD_MARKERS, DIAGNOSTICS)]
+    edges += [(sim, SUBSCRIBES, TRIAL_RESULT)]  # another simulator's results: two graphs in one domain
+    edges += [(sim, SERVES, f"{sim}/{name[2:]}") for name in (RESET_TRIAL, PAUSE, RESUME)]
+    edges += [("/launcher", SUBSCRIBES, TRIAL_RESULT), ("/launcher", CALLS, f"{sim}/{PAUSE[2:]}"),
+              ("/launcher", CALLS, f"{sim}/{RESUME[2:]}")]  # fmt: skip
+    for robot in ATTACKER_NAMES:
+        ns = robot_namespace(robot)
+        learner = f"{ns}/{LEARNER_NODE}"
+        edges += [(sim, SUBSCRIBES, f"{ns}/{COMMAND}"), (learner, PUBLISHES, f"{ns}/{COMMAND}")]
+        edges += [(learner, SUBSCRIBES, FIELD_STATE), (learner, PUBLISHES, DIAGNOSTICS)]
+        edges += [(learner, PUBLISHES, f"{ns}/{LEARNING_STATS}"), (learner, SUBSCRIBES, f"{ns}/{LEARNING_STATS}")]
+        edges += [("/launcher", SUBSCRIBES, f"{ns}/{LEARNING_STATS}")]
+        if cases:
+            edges += [(learner, SUBSCRIBES, CASE_SUGGESTION), (learner, CALLS, RETRIEVE_CASE)]
+    if cases:
+        retrieval = f"/{RETRIEVAL_NODE}"
+        edges += [(retrieval, SUBSCRIBES, FIELD_STATE), (retrieval, PUBLISHES, CASE_SUGGESTION),
+                  (retrieval, SERVES, RETRIEVE_CASE), ("/launcher", CALLS, RETRIEVE_CASE)]  # fmt: skip
+    return edges
