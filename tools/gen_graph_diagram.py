@@ -4,9 +4,8 @@ The picture is a Mermaid flowchart (GitHub renders it) between the markers
 ``<!-- graph:begin -->`` and ``<!-- graph:end -->``, made from
 :func:`cbharl_sim.ros.graph.wiring` (which ``tests/test_graph_wiring.py`` checks
 against a running graph): nodes as rounded boxes, topics as boxes, services as
-hexagons; an arrow from a publisher to its topic and from the topic to each
-subscriber, a dotted arrow from each caller to its service and from the service
-to the node that serves it.
+hexagons; arrows from the publishers to a topic and on to its subscribers, dotted
+arrows from the callers to a service and on to the node that serves it.
 
 ``--check`` writes nothing and exits 1 with one line if README.md is stale; the
 build (``make setup``) runs it. Usage: python tools/gen_graph_diagram.py [--check]
@@ -33,23 +32,21 @@ def _id(name: str) -> str:
 
 
 def diagram(edges: list[tuple[str, str, str]]) -> str:
-    """The Mermaid block for ``edges`` (``(node, how, name)``), markers included."""
+    """The Mermaid block for ``edges`` (``(node, how, name)``), markers included: a line per topic and service."""
     nodes = sorted({node for node, _, _ in edges})
-    services = sorted({name for _, how, name in edges if how in (graph.SERVES, graph.CALLS)})
-    topics = sorted({name for _, how, name in edges if how in (graph.PUBLISHES, graph.SUBSCRIBES)})
     lines = [BEGIN, "```mermaid", "flowchart LR"]
     lines += [f'  {_id(n)}(["{n}"])' for n in nodes]
-    lines += [f'  {_id(t)}["{t}"]' for t in topics]
-    lines += [f'  {_id(s)}{{{{"{s}"}}}}' for s in services]
-    for node, how, name in edges:
-        if how == graph.PUBLISHES:
-            lines.append(f"  {_id(node)} --> {_id(name)}")
-        elif how == graph.SUBSCRIBES:
-            lines.append(f"  {_id(name)} --> {_id(node)}")
-        elif how == graph.CALLS:
-            lines.append(f"  {_id(node)} -.-> {_id(name)}")
-        else:
-            lines.append(f"  {_id(name)} -.- {_id(node)}")
+    for kind, into, out_of, shape, arrow in (
+        ("topic", graph.PUBLISHES, graph.SUBSCRIBES, '["{}"]', "-->"),
+        ("service", graph.CALLS, graph.SERVES, '{{{{"{}"}}}}', "-.->"),
+    ):
+        names = sorted({name for _, how, name in edges if how in (into, out_of)})
+        for name in names:
+            sources = " & ".join(_id(n) for n, how, x in edges if x == name and how == into)
+            targets = " & ".join(_id(n) for n, how, x in edges if x == name and how == out_of)
+            box = _id(name) + shape.format(name)
+            line = f"{sources} {arrow} {box}" if sources else box
+            lines.append(f"  {line} {arrow} {targets}" if targets else f"  {line}")
     lines += ["```", END]
     return "\n".join(lines)
 
