@@ -27,6 +27,7 @@ import sys
 import time
 
 import pytest
+from process_groups import stop_groups
 
 TIERS = ("unit", "graph")
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -174,15 +175,8 @@ def spawn():
         return proc
 
     yield start
+    stop_groups(procs, signal.SIGINT, 5.0)  # rclpy shuts down cleanly on SIGINT
     for proc in procs:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)  # rclpy shuts down cleanly on SIGINT
-    for proc in procs:
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
         proc.stdout.close()
 
 

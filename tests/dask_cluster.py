@@ -16,6 +16,8 @@ import sys
 import tempfile
 import time
 
+from process_groups import stop_groups
+
 DASK_CLI = [sys.executable, "-m", "distributed.cli.dask_{}"]
 
 
@@ -55,12 +57,4 @@ def loopback_cluster(workers: int, deadline: float = 120.0):
                 client.wait_for_workers(workers, timeout=deadline)
             yield address
         finally:
-            for process in processes:
-                if process.poll() is None:
-                    os.killpg(process.pid, signal.SIGTERM)
-            for process in processes:
-                try:
-                    process.wait(timeout=20)
-                except subprocess.TimeoutExpired:
-                    os.killpg(process.pid, signal.SIGKILL)
-                    process.wait()
+            stop_groups(processes, signal.SIGTERM, 20.0)
