@@ -146,6 +146,7 @@ def wiring(cases: bool = True) -> list[tuple[str, str, str]]:
             edges += [(learner, SUBSCRIBES, CASE_SUGGESTION), (learner, CALLS, RETRIEVE_CASE)]
     if cases:
         retrieval = f"/{RETRIEVAL_NODE}"
+        # (The launcher's client of /retrieve_case only waits for the service at start-up, then goes.)
         edges += [(retrieval, SUBSCRIBES, FIELD_STATE), (retrieval, PUBLISHES, CASE_SUGGESTION),
-                  (retrieval, SERVES, RETRIEVE_CASE), ("/launcher", CALLS, RETRIEVE_CASE)]  # fmt: skip
+                  (retrieval, SERVES, RETRIEVE_CASE)]  # fmt: skip
     return edges
