@@ -61,10 +61,10 @@ import pytest
 from cbharl_msgs.msg import TrialResult
 from std_srvs.srv import Trigger
 from conftest import other_domain
+from launched import LaunchedGraph
 from rosprobe import Probe, UdpCapture, alive, dds_ports, environ_of, udp_ports_of
 
 from cbharl_agents import checkpoint, teams
-from cbharl_agents.ros.launch import started_pids
 from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.casebase import load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
@@ -98,21 +98,14 @@ def own_domain(k: int) -> int:
     return other_domain(k)
 
 
-class Run:
-    """One launcher process; its output lines are collected by a thread."""
+class Run(LaunchedGraph):
+    """One launcher run of this module, in ``domain``, and what the module records of it."""
 
     def __init__(self, name: str, out, *args: str, env: dict | None = None, domain: int = SHARED_DOMAIN) -> None:
+        super().__init__(out, "--seed", str(SEED), *args, env=dict(os.environ if env is None else env) | {"ROS_DOMAIN_ID": str(domain)})
         self.name = name
-        self.out = out
         self.domain = domain
         self.namespace = next((args[i + 1] for i, a in enumerate(args) if a == "--namespace"), "")
-        argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--seed", str(SEED), "--out", str(out), *args]
-        env = dict(os.environ if env is None else env) | {"ROS_DOMAIN_ID": str(domain)}
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-                                     env=env)  # fmt: skip
-        self.lines: list[str] = []
-        self.thread = threading.Thread(target=lambda: self.lines.extend(iter(self.proc.stdout.readline, "")), daemon=True)
-        self.thread.start()
         self.results: list = []
         self.snapshot: dict | None = None
         self.sigint_at: float | None = None
@@ -126,20 +119,10 @@ class Run:
     def name_of(self, topic: str) -> str:
         return f"/{self.namespace}{topic}" if self.namespace else topic
 
-    def pids(self) -> dict[str, list[int]]:
-        """Every node process the launcher reported starting, by node name."""
-        return started_pids(list(self.lines))
-
-    @property
-    def output(self) -> str:
-        return "".join(self.lines)
-
     def state(self) -> str:
         """What it was doing, for a failure message: results so far, its output and its nodes' logs (last lines)."""
-        logs = [f"--- {log.name}:\n" + "\n".join(log.read_text(errors="replace").splitlines()[-6:])
-                for log in sorted((self.out / "logs").glob("*.log"))]  # fmt: skip
         return (f"launcher {self.name} ({len(self.results)} results, running: {self.proc.poll() is None}); its output ends:\n"
-                + "".join(self.lines[-8:]) + "\n".join(logs))  # fmt: skip
+                + "".join(self.lines[-8:]) + self.log_tails())  # fmt: skip
 
 
 def load_checkpoint(run: Run, robot: int, algorithm: str):
@@ -276,14 +259,7 @@ def runs(tmp_path_factory, capture):
             os.killpg(recorder.pid, signal.SIGKILL)
             recorder.wait()
         for run in all_runs.values():  # whatever happened: no process outlives the tests
-            if run.proc.poll() is None:
-                os.killpg(run.proc.pid, signal.SIGKILL)
-                run.proc.wait()
-            for pids in run.pids().values():
-                for pid in pids:
-                    if alive(pid):
-                        os.killpg(pid, signal.SIGKILL)
-            run.thread.join(timeout=5)
+            run.end()
         # A middleware deadlock would hang here holding the GIL, where no pytest timeout can fire:
         # then dump every thread's stack (into the run's folder) and end the test run.
         with (base / "close-hang.txt").open("w") as dump:

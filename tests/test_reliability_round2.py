@@ -14,7 +14,6 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
@@ -22,13 +21,14 @@ from cbharl_msgs.msg import FieldState, LearningStats, TrialResult
 from cbharl_msgs.srv import ResetTrial
 from std_srvs.srv import Trigger
 from conftest import other_domain, wait_for_line
-from rosprobe import RETRIEVAL, Probe, alive, learner_argv, node_argv, simulator_argv, spin_all, stop
+from launched import LaunchedGraph
+from rosprobe import RETRIEVAL, Probe, learner_argv, node_argv, simulator_argv, spin_all, stop
 from test_casebase import GOOD as GOOD_CASE
 from test_retrieval_node import ask, state_at_case
 
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
-from cbharl_agents.ros.launch import CSV_FIELDS, started_pids
+from cbharl_agents.ros.launch import CSV_FIELDS
 from cbharl_sim.ros import graph
 from cbharl_sim.ros.simulator_node import SIM_TIME_REFUSAL
 from cbharl_sim.ros.writers import ADVICE
@@ -112,44 +112,17 @@ def domain(k: int) -> int:
 LAUNCH_TIMEOUT = 240.0  # [s] for a launcher run to end (a busy two-core machine)
 
 
-class Launch:
-    """A launcher process in domain ``dom``; its output (stdout and stderr) is read by a thread."""
+class Launch(LaunchedGraph):
+    """A launcher process of this file, in domain ``dom``."""
 
     def __init__(self, out, *args: str, dom: int) -> None:
-        self.out = out
-        argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--seed", "4", "--out", str(out), *args]
-        env = dict(os.environ, ROS_DOMAIN_ID=str(dom))
-        self.proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
-                                     env=env)  # fmt: skip
-        self.lines: list[str] = []
-        self.thread = threading.Thread(target=lambda: self.lines.extend(iter(self.proc.stdout.readline, "")), daemon=True)
-        self.thread.start()
-
-    def pids(self) -> dict[str, list[int]]:
-        return started_pids(list(self.lines))
+        super().__init__(out, "--seed", "4", *args, env=dict(os.environ, ROS_DOMAIN_ID=str(dom)))
 
     def wait(self, timeout: float = LAUNCH_TIMEOUT) -> int:
-        try:
-            code = self.proc.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            pytest.fail(f"the launcher did not end within {timeout:g} s; its output:\n{''.join(self.lines)}")
-        self.thread.join(timeout=10)
+        code = super().wait(timeout)
+        if code is None:
+            pytest.fail(f"the launcher did not end within {timeout:g} s; its output:\n{self.output}")
         return code
-
-    @property
-    def output(self) -> str:
-        return "".join(self.lines)
-
-    def end(self) -> None:
-        """Teardown, whatever happened: no process of this run outlives the test."""
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
-        for pids in self.pids().values():
-            for pid in pids:
-                if alive(pid):
-                    os.killpg(pid, signal.SIGKILL)
-        self.thread.join(timeout=5)
 
 
 @pytest.fixture

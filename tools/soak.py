@@ -28,12 +28,11 @@ import os
 import pathlib
 import secrets
 import signal
-import subprocess
 import sys
-import threading
 import time
 
-from cbharl_agents.ros.launch import started_pids
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+from launched import LaunchedGraph  # noqa: E402  (the tests' harness of a launcher run)
 
 SAMPLE_PERIOD = 5.0  # [s]
 WARM_UP = 60.0  # [s] RSS growth is counted from here
@@ -43,43 +42,6 @@ TRIALS_BETWEEN_KILLS = 2
 STOP_TIMEOUT = 30.0  # [s] for the launcher to end after Ctrl-C
 KILL_PHASE_TIMEOUT = 60.0  # [s] per kill: the respawn and two trials
 NODES = ("simulator", "retrieval", "learner_attacker1", "learner_attacker2")
-
-
-class Launcher:
-    """One launcher process; the nodes it started, from its output."""
-
-    def __init__(self, out: pathlib.Path, *args: str) -> None:
-        argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--out", str(out), *args]
-        self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     text=True, start_new_session=True)  # fmt: skip
-        self.lines: list[str] = []
-        self._reader = threading.Thread(target=lambda: self.lines.extend(iter(self.proc.stdout.readline, "")), daemon=True)
-        self._reader.start()
-
-    def pids(self) -> dict[str, list[int]]:
-        return started_pids(list(self.lines))
-
-    def interrupt(self) -> int:
-        """Ctrl-C; its exit code."""
-        os.kill(self.proc.pid, signal.SIGINT)
-        try:
-            return self.proc.wait(timeout=STOP_TIMEOUT)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            return self.proc.wait()
-
-    def kill_everything(self) -> None:
-        """Whatever happened: no process of the run outlives the soak."""
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait()
-        for pids in self.pids().values():
-            for pid in pids:
-                try:
-                    os.killpg(pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-        self._reader.join(timeout=5)
 
 
 def rss_bytes(pid: int) -> int | None:
@@ -134,7 +96,7 @@ class Listener:
 
 def realtime_soak(out: pathlib.Path, minutes: float, rate_hz: float) -> dict:
     listener = Listener("soak_realtime")
-    launcher = Launcher(out, "--mode", "realtime", "--algorithm", "cbhaql", "--trials", "10000000", "--rate-hz", str(rate_hz),
+    launcher = LaunchedGraph(out, "--mode", "realtime", "--algorithm", "cbhaql", "--trials", "10000000", "--rate-hz", str(rate_hz),
                         "--checkpoint-every", "10", "--seed", "1")  # fmt: skip
     samples: dict[str, list[tuple[float, int]]] = {}
     try:
@@ -149,11 +111,11 @@ def realtime_soak(out: pathlib.Path, minutes: float, rate_hz: float) -> dict:
                 rss = rss_bytes(pid)
                 if rss is not None:
                     samples.setdefault(name, []).append((now, rss))
-        code = launcher.interrupt()
+        code = launcher.interrupt(STOP_TIMEOUT)
         respawned = [name for name, pids in launcher.pids().items() if len(pids) > 1]
         left = [pid for pids in launcher.pids().values() for pid in pids if running(pid)]
     finally:
-        launcher.kill_everything()
+        launcher.end()
         listener.close()
     memory = {}
     for name, series in samples.items():
@@ -189,7 +151,7 @@ def kill_soak(out: pathlib.Path, kills: int) -> dict:
         return checkpoint.load(path, algorithm="q", seed=seed, session=0, robot=robot, config=LearnerConfig())
 
     listener = Listener("soak_kills")
-    launcher = Launcher(out, "--mode", "lockstep", "--algorithm", "q", "--trials", "10000000", "--respawn",
+    launcher = LaunchedGraph(out, "--mode", "lockstep", "--algorithm", "q", "--trials", "10000000", "--respawn",
                         "--max-respawns", str((kills + 1) // 2), "--checkpoint-every", "1", "--seed", str(seed))  # fmt: skip
     records, refused = [], []
     try:
@@ -213,9 +175,9 @@ def kill_soak(out: pathlib.Path, kills: int) -> dict:
                 refused.append(str(err))
             records.append({"robot": robot, "pid": pid, "results": len(listener.results), "checkpoint_trials": on_disk})
         listener.spin_for(2.0)
-        code = launcher.interrupt()
+        code = launcher.interrupt(STOP_TIMEOUT)
     finally:
-        launcher.kill_everything()
+        launcher.end()
         listener.close()
     final = []
     for robot in (0, 1):

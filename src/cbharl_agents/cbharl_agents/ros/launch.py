@@ -11,7 +11,7 @@ A plain Python launcher (``ros2 launch`` is not installable from PyPI). It
 
 1. applies the ROS environment defaults (:mod:`cbharl_sim.ros_env`) and starts every
    node with the workspace environment, in its own session, with its output in
-   ``<out>/logs/<node>.log`` and its parameters in a params file ``<out>/params/<node>.yaml``;
+   ``<out>/logs/<node>.log`` (its pids in ``<out>/logs/pids.json``) and its parameters in a params file ``<out>/params/<node>.yaml``;
 2. starts the simulator (``max_trials`` = ``--trials``) and, for cbhaql and cbr, the
    retrieval service; waits until its own ``/trial_result`` subscription is matched to
    the simulator and the service answers, so that no trial result is missed (in
@@ -100,17 +100,16 @@ NODE_SETTINGS = {  # node -> the settings dataclasses it declares as parameters
     "learner": (LearnerNodeSettings, LearnerConfig),
 }
 CONTAINER, CONTAINER_MODULE = container.PROGRAM, container.__name__  # --compose: the one process
-STARTED_LINE = "started {name} (pid {pid})"  # said at each start of a node; read back by started_pids
+STARTED_LINE = "started {name} (pid {pid})"  # said at each start of a node
+PIDS_FILE = "pids.json"  # in <out>/logs/: every node process started, by node name, rewritten at each start
 
 
-def started_pids(lines) -> dict[str, list[int]]:
-    """Every node process a launcher's output says it started, by node name, in order."""
-    found: dict[str, list[int]] = {}
-    for line in lines:
-        match = re.search(r"started (\S+) \(pid (\d+)\)", line)
-        if match:
-            found.setdefault(match.group(1), []).append(int(match.group(2)))
-    return found
+def started_pids(out: pathlib.Path | str) -> dict[str, list[int]]:
+    """Every node process the launcher writing to ``out`` has started so far, by node name, in order ({} before any)."""
+    try:
+        return json.loads((pathlib.Path(out) / "logs" / PIDS_FILE).read_text())
+    except FileNotFoundError:
+        return {}
 DISCOVERY_SETTLE = 0.5  # [s] realtime: the simulator stays paused this long after it is seen
 OUTCOMES = (Outcome.GOAL, Outcome.CLOSE, Outcome.BLOCK, Outcome.OUT, Outcome.TIMEOUT)
 WINDOW = 100  # trials: the progress line's and the table's window
@@ -347,6 +346,7 @@ class Launcher:
         self.ns = graph_namespace(args.namespace)
         self.out = pathlib.Path(args.out)
         self.children: dict[str, Child] = {}
+        self.node_pids: dict[str, list[int]] = {}  # node spec name -> the pid of each start (<out>/logs/pids.json)
         self.rows: list[dict] = []  # one per trial result
         self.outcomes: list[int] = []
         self.stats_trial: list[int | None] = [None] * N_ATTACKERS  # trial of each learner's last statistics
@@ -434,6 +434,8 @@ class Launcher:
         for member in child.members:
             self.expected_nodes[self.node_name(member)] += 1
             self.host[member.name] = spec.name
+        self.node_pids.setdefault(spec.name, []).append(proc.pid)
+        atomic_write_text(self.out / "logs" / PIDS_FILE, json.dumps(self.node_pids))  # for tools that watch the run
         self.say(STARTED_LINE.format(name=spec.name, pid=proc.pid))
         return child
 
