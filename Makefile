@@ -21,7 +21,7 @@ STAMP_CMAKE_FIX := $(VENV)/.stamp-wheel-cmake-fix
 # Inside install/ so that deleting the install tree triggers a rebuild.
 STAMP_BUILD := $(WS)/install/.stamp-build
 STAMP_GENERATED := $(VENV)/.stamp-generated-files-current
-# numba's cache of the cores' compiled code (cbharl_sim/compiled.py) is made for the sources as they are.
+# numba's cache of the cores' compiled code (cbharl_framework/compiled.py) is made for the sources as they are.
 STAMP_COMPILED := $(VENV)/.stamp-compiled-cores
 CORE_SOURCES := $(shell find src -name '*.py' -type f)
 
@@ -34,9 +34,9 @@ BUILD_INPUTS := $(shell find src \( -name package.xml -o -name setup.py -o -name
 # docs/*.md) are made from, and the pages themselves: an edit of one re-runs the checks that they
 # are current, not colcon. (ExperimentConfig's module: experiment.py or an experiment package.)
 GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/make_wrong_cases.py tools/gen_settings_docs.py \
-	tools/gen_graph_diagram.py src/cbharl_sim/cbharl_sim/ros/graph.py src/cbharl_agents/cbharl_agents/algorithms.py \
+	tools/gen_graph_diagram.py src/cbharl_framework/cbharl_framework/ros/graph.py src/cbharl_agents/cbharl_agents/algorithms.py \
 	src/cbharl_agents/cbharl_agents/protocol.py README.md \
-	src/cbharl_sim/cbharl_sim/vocabulary.py src/cbharl_sim/cbharl_sim/settings.py src/cbharl_sim/cbharl_sim/config.py \
+	src/cbharl_sim/cbharl_sim/vocabulary.py src/cbharl_framework/cbharl_framework/settings.py src/cbharl_sim/cbharl_sim/config.py \
 	src/cbharl_cbr/cbharl_cbr/retrieval.py src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py \
 	$(wildcard src/cbharl_agents/cbharl_agents/experiment*.py src/cbharl_agents/cbharl_agents/experiment/*.py) \
 	$(wildcard docs/*.md)

@@ -31,7 +31,7 @@ from process_groups import stop_groups
 
 TIERS = ("unit", "graph")
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGES = ("cbharl_sim", "cbharl_cbr", "cbharl_agents")  # the pure-Python packages (cbharl_msgs is built)
+PACKAGES = ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents")  # the pure-Python packages (cbharl_msgs is built)
 
 # Domain 0 is everyone's default; 1..101 keeps Fast DDS's ports in the valid range on Linux.
 # A random domain per run keeps parallel runs on this machine apart.
@@ -58,12 +58,12 @@ if _WORKER.startswith("gw") and _WORKER[2:].isdecimal() and int(_WORKER[2:]) > 0
     os.environ["ROS_DOMAIN_ID"] = str(domain_after((1 + EXTRA_DOMAINS) * int(_WORKER[2:])))
 
 try:
-    from cbharl_sim import ros_env
+    from cbharl_framework import ros_env
 except ImportError:  # plain pytest, no workspace environment: the pure packages from their sources (for children too)
     sources = [str(ROOT / "src" / package) for package in PACKAGES]
     sys.path[:0] = sources
     os.environ["PYTHONPATH"] = os.pathsep.join(sources + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
-    from cbharl_sim import ros_env
+    from cbharl_framework import ros_env
 
 ros_env.apply_defaults(os.environ)
 

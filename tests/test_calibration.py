@@ -20,7 +20,7 @@ import pytest
 
 from cbharl_cbr.casebase import default_case_file
 from cbharl_sim.config import SimConfig
-from cbharl_sim.settings import describe
+from cbharl_framework.settings import describe
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 RECORD = ROOT / "docs" / "calibration.json"

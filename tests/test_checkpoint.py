@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from cbharl_sim import files
+from cbharl_framework import files
 from cbharl_agents import checkpoint, teams
 from cbharl_agents.agent import RobotAgent
 from cbharl_agents.checkpoint import CheckpointError
@@ -192,7 +192,7 @@ def test_a_checkpoint_that_is_not_a_regular_file_is_refused_without_reading_it(t
 # Saves checkpoints (prepared bytes: what checkpoint.save writes) in a loop, printing how many it finished.
 WRITER = """
 import pathlib, sys
-from cbharl_sim.files import atomic_write
+from cbharl_framework.files import atomic_write
 payloads = [p.read_bytes() for p in sorted(pathlib.Path(sys.argv[2]).iterdir())]
 saves = 0
 while True:

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from cbharl_sim import compiled
+from cbharl_framework import compiled
 
 pytestmark = pytest.mark.unit
 

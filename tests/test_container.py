@@ -1,4 +1,4 @@
-"""Several nodes in one process (``cbharl_sim.ros.container``, ``cbharl-launch --compose``).
+"""Several nodes in one process (``cbharl_framework.ros.container``, ``cbharl-launch --compose``).
 
 * The command line: every shape of mistake is one line, exit 2, before rclpy starts.
 * Nodes of one container must share one executor: two that differ are refused, naming both.
@@ -14,7 +14,7 @@ from __future__ import annotations
 import sys
 
 import pytest
-from cbharl_sim.ros import container
+from cbharl_framework.ros import container
 
 pytestmark = pytest.mark.graph
 
@@ -43,7 +43,7 @@ def test_each_node_gets_its_own_arguments():
 
 
 def run_container(spawn, *argv):
-    return spawn(sys.executable, "-m", "cbharl_sim.ros.container", *argv)
+    return spawn(sys.executable, "-m", "cbharl_framework.ros.container", *argv)
 
 
 @pytest.mark.parametrize(
@@ -80,7 +80,7 @@ def test_each_node_reads_its_own_ros_args_and_the_simulator_starts_paused(spawn,
     from rosprobe import Probe
     from std_srvs.srv import Trigger
 
-    from cbharl_sim.ros import graph
+    from cbharl_framework.ros import graph
 
     probe = Probe("container_probe")
     try:
@@ -110,7 +110,7 @@ def test_each_node_reads_its_own_ros_args_and_the_simulator_starts_paused(spawn,
 
 def test_every_node_has_its_last_word_even_if_one_fails():
     # A learner whose final save fails exits (SystemExit 1); the next node's before_destroy must still run.
-    from cbharl_sim.ros.run import Component, before_destroy_all
+    from cbharl_framework.ros.run import Component, before_destroy_all
 
     ran = []
 

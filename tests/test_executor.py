@@ -15,7 +15,7 @@ from cbharl_msgs.msg import FieldState
 from conftest import wait_for_line
 from rosprobe import LEARNER, RETRIEVAL, Probe, node_argv, simulator_argv, stop
 
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 
 pytestmark = pytest.mark.graph
 

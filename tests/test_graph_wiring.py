@@ -7,7 +7,7 @@ import sys
 import pytest
 from rosprobe import Probe
 
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 
 pytestmark = pytest.mark.graph
 

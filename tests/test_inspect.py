@@ -13,7 +13,7 @@ import pytest
 import yaml
 from conftest import wait_for_line
 
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.vocabulary import ROBOT_NAMES
 
 pytestmark = pytest.mark.graph

@@ -1,4 +1,4 @@
-"""Ctrl-C inside a node's callback (``cbharl_sim.ros.run``): a callback that changes what a node saves runs whole.
+"""Ctrl-C inside a node's callback (``cbharl_framework.ros.run``): a callback that changes what a node saves runs whole.
 
 A learner stopped by Ctrl-C in the middle of a decision (its Q update and random draw made, its
 bookkeeping not yet) used to save that half-made decision in its final checkpoint, and the
@@ -13,7 +13,7 @@ import os
 import signal
 
 import pytest
-from cbharl_sim.ros import run
+from cbharl_framework.ros import run
 
 pytestmark = pytest.mark.graph
 

@@ -22,7 +22,7 @@ from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.ros import launch
 from cbharl_cbr.retrieval import RetrievalNodeSettings
 from cbharl_sim.config import SimConfig, SimulatorSettings
-from cbharl_sim.settings import describe, option_name
+from cbharl_framework.settings import describe, option_name
 
 pytestmark = pytest.mark.graph
 

@@ -58,7 +58,7 @@ from cbharl_agents import learner
 from cbharl_agents.learner import POLICY_EQUATION_4, POLICY_EXPLOIT, LearnerConfig, QTables, RobotLearner
 # The cores' decorator: cached in the folder of the cores' sources' fingerprint, so an edit of the learner recompiles
 # these loops too (numba alone would key them by this file and load a copy compiled with the old learner).
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 
 pytestmark = pytest.mark.unit
 

@@ -69,7 +69,7 @@ from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.casebase import load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
 from cbharl_sim.config import SimConfig
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import Outcome
 

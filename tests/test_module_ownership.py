@@ -27,8 +27,8 @@ STANDARD_API = {"_exit", "_fields", "_replace", "_asdict", "_make", "_field_defa
 ALLOWED = {
     # rclpy (Jazzy) has no public API for the parameter values given at start-up (-p, --params-file), which
     # the start-up refusals quote, nor for the set of declared names as a plain set.
-    "src/cbharl_sim/cbharl_sim/ros/params.py": {"self._node._parameter_overrides"},
-    "src/cbharl_sim/cbharl_sim/ros/run.py": {
+    "src/cbharl_framework/cbharl_framework/ros/params.py": {"self._node._parameter_overrides"},
+    "src/cbharl_framework/cbharl_framework/ros/run.py": {
         "node._parameters", "node._parameter_overrides",
         # rcl's errors for bad --ros-args are raised as this class, which rclpy exports nowhere else.
         "import rclpy._rclpy_pybind11",

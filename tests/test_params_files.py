@@ -12,7 +12,7 @@ from rcl_interfaces.srv import GetParameters
 from rosprobe import Probe
 
 from cbharl_cbr import casebase
-from cbharl_sim import ros_env
+from cbharl_framework import ros_env
 
 pytestmark = pytest.mark.graph
 

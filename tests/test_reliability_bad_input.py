@@ -20,8 +20,8 @@ from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.retrieval import RetrievalConfig
 from cbharl_sim.config import SimulatorSettings
-from cbharl_sim.ros import graph
-from cbharl_sim.settings import describe
+from cbharl_framework.ros import graph
+from cbharl_framework.settings import describe
 
 pytestmark = pytest.mark.graph
 

@@ -24,7 +24,7 @@ from rosprobe import RETRIEVAL, Probe, diagnostic_values, learner_argv, node_arg
 
 from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.ros.learner_node import WARNING_THROTTLE
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.vocabulary import ROBOT_NAMES
 
 pytestmark = pytest.mark.graph

@@ -22,7 +22,7 @@ from rosprobe import Probe, diagnostic_values, learner_argv, simulator_argv
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
 from cbharl_sim.config import SimulatorSettings
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.vocabulary import ACTION_NONE
 
 pytestmark = pytest.mark.graph

@@ -29,9 +29,9 @@ from test_retrieval_node import ask, state_at_case
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.ros.launch import CSV_FIELDS
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.ros.simulator_node import SIM_TIME_REFUSAL
-from cbharl_sim.ros.writers import ADVICE
+from cbharl_framework.ros.writers import ADVICE
 from cbharl_sim.seeding import MAX_SEED
 
 
@@ -376,7 +376,7 @@ def test_a_params_file_no_section_of_which_applies_to_the_node_is_said(spawn, tm
 STOPPED_IN_A_CALLBACK = """
 from std_msgs.msg import Empty
 from rclpy.node import Node
-from cbharl_sim.ros.run import run_node
+from cbharl_framework.ros.run import run_node
 
 class Stopped(Node):
     def __init__(self):

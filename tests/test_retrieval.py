@@ -13,7 +13,7 @@ from cbharl_cbr.retrieval import Reason, RetrievalConfig, Retriever, retrieve
 from cbharl_cbr.tracker import NO_SUGGESTION, TeamCaseTracker
 from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.scripted import scripted_actions
-from cbharl_sim.settings import SettingError
+from cbharl_framework.settings import SettingError
 from cbharl_sim.soccer import Observation, SoccerBatch
 from cbharl_sim.vocabulary import Action
 

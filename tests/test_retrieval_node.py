@@ -14,7 +14,7 @@ from cbharl_cbr.casebase import load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
 from cbharl_cbr.tracker import TeamCaseTracker
 from cbharl_sim.config import SimConfig
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.ros.convert import field_state_msg, observation_from_msg, time_msg
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import ACTION_NONE

@@ -6,8 +6,8 @@ import os
 
 import pytest
 
-from cbharl_sim import ros_env
-from cbharl_sim.ros import graph
+from cbharl_framework import ros_env
+from cbharl_framework.ros import graph
 
 pytestmark = pytest.mark.graph
 

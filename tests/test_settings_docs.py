@@ -45,7 +45,7 @@ def test_the_checked_in_pages_equal_the_generated_ones():
 
 
 def test_every_field_of_every_listed_dataclass_has_its_row_in_its_page():
-    from cbharl_sim.settings import describe
+    from cbharl_framework.settings import describe
 
     tool = tool_module()
     for target, page in tool.TABLES:

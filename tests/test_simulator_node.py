@@ -17,7 +17,7 @@ from rosprobe import Probe, diagnostic_values, simulator_argv
 from std_srvs.srv import Trigger
 
 from cbharl_sim.config import SimConfig, SimulatorSettings
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import ACTION_NONE, ROBOT_NAMES, Action

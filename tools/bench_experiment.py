@@ -33,7 +33,7 @@ import tempfile
 import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):  # fall back to the source tree
+for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents"):  # fall back to the source tree
     sys.path.append(str(REPO / "src" / package))
 
 import numpy as np  # noqa: E402

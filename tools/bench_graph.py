@@ -116,7 +116,7 @@ def pong() -> None:
     import rclpy
     from std_msgs.msg import Float64
 
-    from cbharl_sim.ros.run import run_node
+    from cbharl_framework.ros.run import run_node
 
     def make_node():
         node = rclpy.create_node("bench_pong")
@@ -207,7 +207,7 @@ def idle_cpu(executor: str, seconds: float, folder: Path, compose: bool = False)
             params += ["-p", "algorithm:=cbhaql"] if "learner" in name else []
             argvs[name] = [module, "--ros-args", *ros_args, *params]
         if compose:
-            argvs = {"container": ["cbharl_sim.ros.container"] + [w for argv in argvs.values() for w in ("--node", *argv)]}
+            argvs = {"container": ["cbharl_framework.ros.container"] + [w for argv in argvs.values() for w in ("--node", *argv)]}
         for name, argv in argvs.items():
             logs[name] = folder / f"idle-{executor}-{name}.log"
             with logs[name].open("w") as log:
@@ -279,7 +279,7 @@ def main() -> int:
     args = parser.parse_args()
     executors = [e.strip() for e in args.executors.split(",") if e.strip()]
 
-    from cbharl_sim import ros_env
+    from cbharl_framework import ros_env
 
     ros_env.apply_defaults(os.environ)
     import rclpy

@@ -36,11 +36,11 @@ def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: t
             receiver: str = "single") -> dict:  # fmt: skip
     import rclpy
 
-    from cbharl_sim.ros.run import make_executor
+    from cbharl_framework.ros.run import make_executor
     from diagnostic_msgs.msg import DiagnosticArray
 
     from cbharl_msgs.msg import FieldState
-    from cbharl_sim.ros import graph
+    from cbharl_framework.ros import graph
 
     arrivals: list[float] = []
     timing: dict[str, str] = {}
@@ -110,7 +110,7 @@ def main() -> int:
     import rclpy
 
     from cbharl_sim.ros.simulator_node import TIMING_WINDOW
-    from cbharl_sim.ros_env import apply_defaults
+    from cbharl_framework.ros_env import apply_defaults
 
     apply_defaults(os.environ)  # LOCALHOST discovery unless the user set it (the launcher's children inherit it)
     rclpy.init()

@@ -27,7 +27,7 @@ from pathlib import Path
 
 # Falls back to the source tree when the packages are not importable (no workspace).
 _ROOT = Path(__file__).resolve().parents[1]
-sys.path += [str(_ROOT / "src" / "cbharl_sim"), str(_ROOT / "src" / "cbharl_cbr")]
+sys.path += [str(_ROOT / "src" / "cbharl_framework"), str(_ROOT / "src" / "cbharl_sim"), str(_ROOT / "src" / "cbharl_cbr")]
 
 import numpy as np  # noqa: E402
 

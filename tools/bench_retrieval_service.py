@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_graph import bare_round_trips, child, stop, summary  # noqa: E402
 
-from cbharl_sim import ros_env  # noqa: E402
+from cbharl_framework import ros_env  # noqa: E402
 
 ros_env.apply_defaults(os.environ)
 
@@ -36,7 +36,7 @@ from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever  # noqa: E402
 from cbharl_cbr.tracker import TeamCaseTracker  # noqa: E402
 from cbharl_sim.config import SimConfig  # noqa: E402
-from cbharl_sim.ros import graph  # noqa: E402
+from cbharl_framework.ros import graph  # noqa: E402
 from cbharl_sim.ros.convert import field_state_msg, observation_from_msg, time_msg  # noqa: E402
 from cbharl_sim.scripted import scripted_actions  # noqa: E402
 from cbharl_sim.soccer import SoccerBatch  # noqa: E402

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 # Falls back to the source tree when cbharl_sim is not importable (no PYTHONPATH, no workspace).
+sys.path.append(str(Path(__file__).resolve().parents[1] / "src" / "cbharl_framework"))
 sys.path.append(str(Path(__file__).resolve().parents[1] / "src" / "cbharl_sim"))
 
 import numpy as np  # noqa: E402

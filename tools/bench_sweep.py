@@ -39,7 +39,7 @@ import time
 import numpy as np
 
 from cbharl_agents import experiment, sweep
-from cbharl_sim.files import git_commit
+from cbharl_framework.files import git_commit
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
 import dask_cluster  # noqa: E402  (the tests' loopback cluster: a dask scheduler and workers on 127.0.0.1)

@@ -35,14 +35,14 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents"):
     sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
 from cbharl_agents.teams import make_team, play  # noqa: E402
 from cbharl_cbr.casebase import default_case_file, load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
 from cbharl_sim.config import SimConfig  # noqa: E402
-from cbharl_sim.files import atomic_write_text, git_commit  # noqa: E402
+from cbharl_framework.files import atomic_write_text, git_commit  # noqa: E402
 from cbharl_sim.soccer import SoccerBatch  # noqa: E402
 from cbharl_sim.vocabulary import Outcome  # noqa: E402
 

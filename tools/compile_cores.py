@@ -3,7 +3,7 @@
     tools/wsrun .venv/bin/python tools/compile_cores.py
 
 numba compiles a function at its first call and caches the result (see
-``cbharl_sim.compiled``). Without this step the first program to call one pays
+``cbharl_framework.compiled``). Without this step the first program to call one pays
 for it: about 16 s for the experiment's loop, and a simulator node's first tick
 waits for its kernel. This plays a few trials through each path that calls
 compiled code from Python: the experiment engine (every algorithm and baseline,
@@ -20,7 +20,7 @@ import sys
 import time
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):  # fall back to the source tree
+for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents"):  # fall back to the source tree
     sys.path.append(str(REPO / "src" / package))
 
 import numpy as np  # noqa: E402
@@ -28,7 +28,7 @@ import numpy as np  # noqa: E402
 from cbharl_agents import algorithms, experiment, teams  # noqa: E402
 from cbharl_cbr.casebase import load_case_base  # noqa: E402
 from cbharl_cbr.retrieval import Retriever  # noqa: E402
-from cbharl_sim import compiled  # noqa: E402
+from cbharl_framework import compiled  # noqa: E402
 from cbharl_sim.config import SimConfig  # noqa: E402
 from cbharl_sim.pettingzoo_env import SoccerParallelEnv  # noqa: E402
 from cbharl_sim.soccer import SoccerBatch  # noqa: E402

@@ -44,7 +44,7 @@ import sys
 import numpy as np
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents"):
     sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
 from cbharl_agents import algorithms, encoder, protocol, teams  # noqa: E402

@@ -26,7 +26,7 @@ import os
 import sys
 import time
 
-from cbharl_sim import ros_env
+from cbharl_framework import ros_env
 
 KINDS = ("robot_id", "action", "trial", "step")
 HIGH = 2**31  # uint32 values from here on: far beyond any trial or step the simulator reaches
@@ -71,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy._rclpy_pybind11 import RCLError
     from rclpy.duration import Duration
 
-    from cbharl_sim.ros import graph
+    from cbharl_framework.ros import graph
     from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES
 
     rclpy.init()

@@ -2,7 +2,7 @@
 
 The picture is a Mermaid flowchart (GitHub renders it) between the markers
 ``<!-- graph:begin -->`` and ``<!-- graph:end -->``, made from
-:func:`cbharl_sim.ros.graph.wiring` (which ``tests/test_graph_wiring.py`` checks
+:func:`cbharl_framework.ros.graph.wiring` (which ``tests/test_graph_wiring.py`` checks
 against a running graph): nodes as rounded boxes, topics as boxes, services as
 hexagons; arrows from the publishers to a topic and on to its subscribers, dotted
 arrows from the callers to a service and on to the node that serves it.
@@ -18,10 +18,11 @@ import pathlib
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.append(str(REPO / "src" / "cbharl_framework"))
 sys.path.append(str(REPO / "src" / "cbharl_sim"))  # the source tree, unless the workspace provides the package
 
-from cbharl_sim.files import atomic_write_text  # noqa: E402
-from cbharl_sim.ros import graph  # noqa: E402
+from cbharl_framework.files import atomic_write_text  # noqa: E402
+from cbharl_framework.ros import graph  # noqa: E402
 
 README = REPO / "README.md"
 BEGIN, END = "<!-- graph:begin -->", "<!-- graph:end -->"

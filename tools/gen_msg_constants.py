@@ -13,6 +13,7 @@ import pathlib
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.append(str(REPO / "src" / "cbharl_framework"))
 sys.path.append(str(REPO / "src" / "cbharl_sim"))  # the source tree, unless the workspace provides it
 
 from cbharl_sim.vocabulary import ACTION_NONE, Action, Outcome, Robot, Team  # noqa: E402

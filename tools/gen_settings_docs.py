@@ -1,7 +1,7 @@
 """Write the settings tables of the docs pages from the settings dataclasses.
 
 Every default, range and description lives in one dataclass (fields declared with
-``cbharl_sim.settings.setting``); the tables in ``docs/*.md`` are generated copies,
+``cbharl_framework.settings.setting``); the tables in ``docs/*.md`` are generated copies,
 like the params files (``tools/gen_params_yaml.py``). A page holds a table between
 
     <!-- settings:SimConfig -->
@@ -25,11 +25,11 @@ import re
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-for package in ("cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents"):
     sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
-from cbharl_sim.files import atomic_write_text  # noqa: E402
-from cbharl_sim.settings import SettingSpec, describe  # noqa: E402
+from cbharl_framework.files import atomic_write_text  # noqa: E402
+from cbharl_framework.settings import SettingSpec, describe  # noqa: E402
 
 #: Every documented settings dataclass: "module:Class" (the name it is imported by) and its page in docs/.
 TABLES = (
@@ -41,7 +41,7 @@ TABLES = (
     ("cbharl_agents.agent:LearnerNodeSettings", "graph-and-launcher.md"),
     ("cbharl_agents.protocol:ExperimentConfig", "learners-and-experiment.md"),
     ("cbharl_agents.ros.launch:LaunchSettings", "graph-and-launcher.md"),
-    ("cbharl_sim.config:NodeSettings", "graph-and-launcher.md"),
+    ("cbharl_framework.node_settings:NodeSettings", "graph-and-launcher.md"),
 )
 
 DOCS = REPO / "docs"

@@ -26,9 +26,10 @@ import sys
 import yaml
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
+sys.path.append(str(REPO / "src" / "cbharl_framework"))
 sys.path.append(str(REPO / "src" / "cbharl_sim"))  # the source tree, unless the workspace provides it
 
-from cbharl_sim.files import atomic_write_text  # noqa: E402
+from cbharl_framework.files import atomic_write_text  # noqa: E402
 
 CONFIG = REPO / "src" / "cbharl_cbr" / "config"
 SOURCE, TARGET = CONFIG / "cases.yaml", CONFIG / "cases-wrong.yaml"

@@ -69,7 +69,7 @@ class Listener:
         from cbharl_msgs.msg import TrialResult
         from diagnostic_msgs.msg import DiagnosticArray
 
-        from cbharl_sim.ros import graph
+        from cbharl_framework.ros import graph
 
         self._rclpy = rclpy
         rclpy.init()
@@ -200,8 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.minutes < 2 * WARM_UP / 60.0:
         parser.error(f"--minutes must be at least {2 * WARM_UP / 60.0:g} (the first minute is the warm-up)")
-    from cbharl_sim import ros_env
-    from cbharl_sim.files import atomic_write_text
+    from cbharl_framework import ros_env
+    from cbharl_framework.files import atomic_write_text
 
     ros_env.apply_defaults(os.environ)
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + secrets.randbelow(101)))  # apart from other runs on this machine

@@ -14,7 +14,7 @@ import os
 import sys
 import time
 
-from cbharl_sim import ros_env
+from cbharl_framework import ros_env
 
 ros_env.apply_defaults(os.environ)
 
@@ -23,7 +23,7 @@ from cbharl_msgs.msg import FieldState  # noqa: E402
 from cbharl_msgs.srv import RetrieveCase  # noqa: E402
 from rclpy.executors import ExternalShutdownException  # noqa: E402
 
-from cbharl_sim.ros import graph  # noqa: E402
+from cbharl_framework.ros import graph  # noqa: E402
 
 
 def main() -> int:

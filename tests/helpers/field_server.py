@@ -12,7 +12,7 @@ import argparse
 import os
 import time
 
-from cbharl_sim import ros_env
+from cbharl_framework import ros_env
 
 ros_env.apply_defaults(os.environ)
 
@@ -21,7 +21,7 @@ from cbharl_msgs.msg import FieldState, RobotState  # noqa: E402
 from cbharl_msgs.srv import RetrieveCase  # noqa: E402
 from rclpy.executors import ExternalShutdownException  # noqa: E402
 
-from cbharl_sim.ros import graph  # noqa: E402
+from cbharl_framework.ros import graph  # noqa: E402
 from cbharl_sim.vocabulary import ROBOT_NAMES, Action  # noqa: E402
 
 TRIAL = 7

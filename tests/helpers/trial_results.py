@@ -13,7 +13,7 @@ import json
 import os
 import sys
 
-from cbharl_sim import ros_env
+from cbharl_framework import ros_env
 
 ros_env.apply_defaults(os.environ)
 
@@ -21,7 +21,7 @@ import rclpy  # noqa: E402
 from cbharl_msgs.msg import TrialResult  # noqa: E402
 from rclpy.executors import ExternalShutdownException  # noqa: E402
 
-from cbharl_sim.ros import graph  # noqa: E402
+from cbharl_framework.ros import graph  # noqa: E402
 
 
 def main() -> None:

@@ -35,7 +35,7 @@ import numpy as np
 from cbharl_agents.curves import moving_average
 from cbharl_agents.experiment import LABELS, METRICS, METRIC_LABELS, PRESETS, PRIMARY_READING, READING_TEXT, run_experiment
 from cbharl_agents.learner import LearnerConfig
-from cbharl_sim.files import atomic_write, git_commit
+from cbharl_framework.files import atomic_write, git_commit
 from cbharl_sim.vocabulary import Outcome
 
 VARIANTS = {

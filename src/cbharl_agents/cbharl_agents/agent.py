@@ -33,7 +33,7 @@ from cbharl_agents.teams import robot_tables
 from cbharl_cbr.policy import cbr_actions
 from cbharl_cbr.tracker import NO_SUGGESTION
 from cbharl_sim.seeding import MAX_SEED
-from cbharl_sim.settings import setting
+from cbharl_framework.settings import setting
 from cbharl_sim.soccer import Observation
 from cbharl_sim.vocabulary import N_ATTACKERS, Outcome
 

@@ -20,7 +20,7 @@ refuses a corrupt file, or one made for another algorithm, seed, session, robot,
 learner config or table shape, with a one-line :class:`CheckpointError`; it never
 returns a partly checked checkpoint.
 
-Files are written atomically (:func:`cbharl_sim.files.atomic_write`: a temporary file in the
+Files are written atomically (:func:`cbharl_framework.files.atomic_write`: a temporary file in the
 same folder, flushed and fsync'ed, then ``os.replace``), so a reader or a crash sees
 the old file or the new one, never half of one (tested: a writer SIGKILLed 20 times
 mid-save). A kill leaves the temporary file behind; :func:`remove_stale_temporaries`
@@ -43,9 +43,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from cbharl_agents.learner import LearnerConfig, RobotLearner
-from cbharl_sim.files import atomic_write, git_commit
-from cbharl_sim.inputs import InputFileError, read_input
-from cbharl_sim.settings import SettingError, build
+from cbharl_framework.files import atomic_write, git_commit
+from cbharl_framework.inputs import InputFileError, read_input
+from cbharl_framework.settings import SettingError, build
 from cbharl_sim.vocabulary import N_ACTIONS
 
 FORMAT = "cbharl-checkpoint"
@@ -250,7 +250,7 @@ def remove_stale_temporaries(path: str | os.PathLike) -> list[pathlib.Path]:
     """Delete the temporary files an interrupted :func:`save` of ``path`` left; return them.
 
     Only for the one writer of ``path``, before it writes: another writer's file in
-    progress would go too. The names are :func:`cbharl_sim.files.atomic_write`'s.
+    progress would go too. The names are :func:`cbharl_framework.files.atomic_write`'s.
     """
     path = pathlib.Path(path)
     stale = sorted(path.parent.glob(f".{path.name}.*.tmp"))

@@ -49,7 +49,7 @@ import math
 import numpy as np
 
 from cbharl_sim.availability import MASK_OF_POSSESSION, possession
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.config import FIELD
 from cbharl_sim.vocabulary import N_POSSESSIONS, RULE_KICK_DISTANCE
 

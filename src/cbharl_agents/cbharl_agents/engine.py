@@ -38,7 +38,7 @@ from cbharl_agents import learner as learner_core
 from cbharl_agents.heuristics import CaseHeuristic
 from cbharl_agents.learner import LearnerConfig, RobotLearner
 from cbharl_sim import soccer_kernel as kernel
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ATTACKERS
 

@@ -133,7 +133,7 @@ from cbharl_agents.workers import Task, merge_results, run_sessions, run_task
 from cbharl_cbr.casebase import default_case_file
 from cbharl_cbr.retrieval import RetrievalConfig
 from cbharl_sim.config import SimConfig
-from cbharl_sim.settings import validate
+from cbharl_framework.settings import validate
 
 __all__ = [
     "BASELINES", "CASE_LEARNING", "COMPARISONS", "FIGURES", "LABELS", "LEARNING", "METRICS", "METRIC_LABELS",

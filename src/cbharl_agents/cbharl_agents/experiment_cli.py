@@ -18,7 +18,7 @@ import argparse
 import dataclasses
 import sys
 
-from cbharl_sim.settings import SettingError, add_options, build, describe
+from cbharl_framework.settings import SettingError, add_options, build, describe
 
 
 def _parser() -> argparse.ArgumentParser:

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.scripted import holder_play
 
 #: The providers' kinds.

@@ -71,8 +71,8 @@ import numpy as np
 
 from cbharl_agents import encoder
 from cbharl_sim import availability
-from cbharl_sim.compiled import njit
-from cbharl_sim.settings import setting, validate
+from cbharl_framework.compiled import njit
+from cbharl_framework.settings import setting, validate
 from cbharl_sim.vocabulary import Outcome
 
 _BLOCK = 256  # decisions of draws made ahead per table

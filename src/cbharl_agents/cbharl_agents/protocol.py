@@ -30,7 +30,7 @@ from cbharl_cbr.retrieval import Retriever
 from cbharl_cbr.tracker import TeamCaseTracker
 from cbharl_sim import seeding
 from cbharl_sim.config import SimConfig
-from cbharl_sim.settings import setting, validate
+from cbharl_framework.settings import setting, validate
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ATTACKERS
 

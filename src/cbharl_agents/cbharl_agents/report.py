@@ -1,6 +1,6 @@
 """The experiment's report: Table 4 as Markdown and CSV, the t-test table, Figures 2 to 5, the summary, the files.
 
-Every file is written atomically (:func:`cbharl_sim.files.atomic_write`), and
+Every file is written atomically (:func:`cbharl_framework.files.atomic_write`), and
 :func:`write_results` writes ``experiment.json`` last, so that its presence
 marks a finished run.
 
@@ -28,7 +28,7 @@ from cbharl_agents.curves import moving_average
 from cbharl_agents.protocol import (
     LABELS, PRIMARY_READING, READING_LETTER, READING_TEXT, READINGS, ExperimentConfig, baseline_trials_per_session,
 )  # fmt: skip
-from cbharl_sim.files import atomic_write, git_commit
+from cbharl_framework.files import atomic_write, git_commit
 from cbharl_sim.vocabulary import Outcome
 
 METRIC_LABELS = {"goal": "goal", "close": "close", "to_goal": "to-goal", "blocked": "blocked", "out": "out", "timeout": "timeout"}

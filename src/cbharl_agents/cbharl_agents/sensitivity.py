@@ -86,7 +86,7 @@ from cbharl_agents import ablations, analysis, sweep
 from cbharl_agents.curves import moving_average
 from cbharl_agents.protocol import LABELS, PRESETS, PRIMARY_READING, READING_TEXT, ExperimentConfig
 from cbharl_agents.report import jsonable
-from cbharl_sim.files import atomic_write, git_commit
+from cbharl_framework.files import atomic_write, git_commit
 from cbharl_sim.vocabulary import Outcome
 
 ALPHAS = (0.9, 0.5, 0.2, 0.1, 0.05, 0.02)

@@ -93,9 +93,9 @@ from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.casebase import CASE_FILE_NAME, WRONG_CASE_FILE_NAME, CaseFileError, default_case_file, load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig
 from cbharl_sim.config import SimConfig
-from cbharl_sim.files import atomic_write, git_commit
-from cbharl_sim.inputs import InputFileError, read_yaml
-from cbharl_sim.settings import SettingError, build, describe
+from cbharl_framework.files import atomic_write, git_commit
+from cbharl_framework.inputs import InputFileError, read_yaml
+from cbharl_framework.settings import SettingError, build, describe
 from cbharl_sim.vocabulary import Outcome
 
 SECTIONS = {"experiment": ex.ExperimentConfig, "learner": LearnerConfig, "retrieval": RetrievalConfig}

@@ -54,7 +54,7 @@ import yaml
 
 from cbharl_cbr.cases import OPPONENTS, ROLE_NAMES, CaseBase
 from cbharl_sim.config import FIELD
-from cbharl_sim.inputs import InputFileError, YamlLoader, read_input
+from cbharl_framework.inputs import InputFileError, YamlLoader, read_input
 from cbharl_sim.vocabulary import MIRRORED_ACTION, Action
 
 PACKAGE = "cbharl_cbr"

@@ -53,9 +53,9 @@ import enum
 import numpy as np
 
 from cbharl_cbr.cases import N_ROLES, CaseBase
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.config import FIELD
-from cbharl_sim.settings import setting, validate
+from cbharl_framework.settings import setting, validate
 from cbharl_sim.vocabulary import Robot
 
 

@@ -41,7 +41,7 @@ import numpy as np
 from cbharl_cbr.cases import N_ROLES
 from cbharl_cbr.retrieval import Retrieval, Retriever
 from cbharl_sim import availability
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.soccer import Observation
 from cbharl_sim.vocabulary import N_ATTACKERS, Action
 

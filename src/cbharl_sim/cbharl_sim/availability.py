@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.vocabulary import ACTION_PRECONDITION, N_ACTIONS, N_POSSESSIONS, Action, Possession
 
 #: ``MASK_OF_POSSESSION[p]``: the bit mask of the actions available in possession ``p``.

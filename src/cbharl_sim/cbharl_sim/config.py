@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from cbharl_sim.settings import setting
+from cbharl_framework.settings import setting
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,23 +141,6 @@ class SimConfig:
     )
     steal_rate: float = setting(
         2.6771, "Rate at which the defender takes a ball held within its reach [1/s] (calibrated)", low=0.0, high=50.0
-    )
-
-
-#: The executors a node can spin with (:class:`NodeSettings`), applied by ``cbharl_sim.ros.run.run_node``.
-EXECUTORS = ("single", "events")
-
-
-@dataclasses.dataclass(frozen=True)
-class NodeSettings:
-    """Settings of every node of the project (ROS parameters of each node, declared and applied by ``run_node``)."""
-
-    executor: str = setting(
-        "single",
-        "The rclpy executor that spins the node: single: SingleThreadedExecutor; events: rclpy.experimental.EventsExecutor "
-        "(C++ event queue), spun in timed spin_once calls",
-        choices=EXECUTORS,
-        read_only=True,
     )
 
 

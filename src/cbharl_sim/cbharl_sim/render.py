@@ -35,8 +35,8 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 from PIL import Image
 
-from cbharl_sim.files import atomic_write
-from cbharl_sim.inputs import InputFileError, YamlLoader, read_input
+from cbharl_framework.files import atomic_write
+from cbharl_framework.inputs import InputFileError, YamlLoader, read_input
 from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.soccer import SoccerBatch

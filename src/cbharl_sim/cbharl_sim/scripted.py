@@ -20,7 +20,7 @@ import math
 
 import numpy as np
 
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.config import FIELD
 from cbharl_sim.vocabulary import HAQL_RULE_ACTION, HAQL_RULE_SHOT, RULE_KICK_DISTANCE, Action
 

@@ -163,7 +163,7 @@ import numpy as np
 from cbharl_sim import seeding
 from cbharl_sim import soccer_kernel as kernel
 from cbharl_sim.config import FIELD, SimConfig
-from cbharl_sim.settings import validate
+from cbharl_framework.settings import validate
 from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, Outcome
 
 _BLOCK_TICKS = 128  # ticks of draws made ahead per field

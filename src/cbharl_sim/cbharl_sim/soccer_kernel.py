@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from cbharl_sim.compiled import njit
+from cbharl_framework.compiled import njit
 from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.vocabulary import ACTION_NONE, OUTCOME_REWARD, Action, Outcome
 

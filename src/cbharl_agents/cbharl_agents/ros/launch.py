@@ -9,7 +9,7 @@ ranges); one that sets a node's setting takes that setting's default and range.
 
 A plain Python launcher (``ros2 launch`` is not installable from PyPI). It
 
-1. applies the ROS environment defaults (:mod:`cbharl_sim.ros_env`) and starts every
+1. applies the ROS environment defaults (:mod:`cbharl_framework.ros_env`) and starts every
    node with the workspace environment, in its own session, with its output in
    ``<out>/logs/<node>.log`` (its pids in ``<out>/logs/pids.json``) and its parameters in a params file ``<out>/params/<node>.yaml``;
 2. starts the simulator (``max_trials`` = ``--trials``) and, for cbhaql and cbr, the
@@ -33,14 +33,14 @@ A plain Python launcher (``ros2 launch`` is not installable from PyPI). It
    first trial, its parameters are (``~/get_parameters``): the launcher's values and
    those of the extra params files (``--sim-params`` ...) as the node merged them.
 
-``--compose`` starts every node in one process instead (``cbharl_sim.ros.container``, each
+``--compose`` starts every node in one process instead (``cbharl_framework.ros.container``, each
 node with its own ``--ros-args``): the same nodes, topics, services and trials; the simulator
 starts paused (``start_paused``) and is resumed once every node is seen. A node then cannot be
 respawned alone, so ``--respawn`` is refused with it.
 
 ``--namespace NS`` runs the whole graph under ``/NS``: every node's namespace is
 prefixed, and the graph's absolute names (``/field_state``, ``/trial_result``,
-``/retrieve_case``, ``/clock``, ...: every absolute name of :mod:`cbharl_sim.ros.graph`)
+``/retrieve_case``, ``/clock``, ...: every absolute name of :mod:`cbharl_framework.ros.graph`)
 are remapped under it (``-r /field_state:=/NS/field_state``), so two graphs can run in
 one ROS domain without seeing each other.
 """
@@ -68,16 +68,17 @@ import numpy as np
 from cbharl_agents import algorithms, checkpoint
 from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.curves import moving_average
-from cbharl_sim.files import atomic_write, atomic_write_text, git_commit
+from cbharl_framework.files import atomic_write, atomic_write_text, git_commit
 from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings
-from cbharl_sim import ros_env
-from cbharl_sim.config import NodeSettings, SimConfig, SimulatorSettings
-from cbharl_sim.inputs import InputFileError, read_input
-from cbharl_sim.params_files import ParamsFileError, applies, params_file_sections
-from cbharl_sim.settings import SettingError, add_options, build, describe, setting, setting_of
-from cbharl_sim.ros import container
-from cbharl_sim.ros.writers import ADVICE, WriterWatch
+from cbharl_framework import ros_env
+from cbharl_framework.node_settings import NodeSettings
+from cbharl_sim.config import SimConfig, SimulatorSettings
+from cbharl_framework.inputs import InputFileError, read_input
+from cbharl_framework.params_files import ParamsFileError, applies, params_file_sections
+from cbharl_framework.settings import SettingError, add_options, build, describe, setting, setting_of
+from cbharl_framework.ros import container
+from cbharl_framework.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES, Outcome
 
 SIGINT_GRACE = 5.0  # [s] after SIGINT, then SIGTERM
@@ -121,7 +122,7 @@ class LaunchSettings:
     """Every option of ``cbharl-launch`` (``--name-with-dashes``; :func:`parser` makes them from these fields).
 
     An option that sets a node's setting takes that setting's default, description and
-    range (:func:`~cbharl_sim.settings.setting_of`): ``--seed`` and ``--session`` go to
+    range (:func:`~cbharl_framework.settings.setting_of`): ``--seed`` and ``--session`` go to
     the simulator and both learners, ``--mode`` too, ``--algorithm`` and
     ``--checkpoint-every`` to the learners, ``--rate-hz`` and ``--markers-hz`` to the
     simulator, ``--case-file`` to the retrieval service.
@@ -148,7 +149,7 @@ class LaunchSettings:
     out: str = setting("", "Output folder (empty: results/<algorithm>-seed<seed>)")
     namespace: str = setting("", "Run the whole graph under this extra namespace (empty: none)")
     compose: bool = setting(False, (
-        "Run every node in one process, on one executor (a container, as ROS 2 composition: cbharl_sim.ros.container): "
+        "Run every node in one process, on one executor (a container, as ROS 2 composition: cbharl_framework.ros.container): "
         "the same graph, about three times faster in lockstep with --executor events; no node can be respawned alone"))
     respawn: bool = setting(False, "Start a node that dies again (a learner resumes from its checkpoint) instead of stopping")
     max_respawns: int = setting(MAX_RESPAWNS, "With --respawn: start each node again at most this many times", low=0,
@@ -185,7 +186,7 @@ def graph_namespace(namespace: str) -> str:
 
 def absolute_names() -> list[str]:
     """Every absolute topic and service name of the graph module (the shared names to remap)."""
-    from cbharl_sim.ros import graph
+    from cbharl_framework.ros import graph
 
     return sorted({v for k, v in vars(graph).items() if k.isupper() and isinstance(v, str) and v.startswith("/")})
 
@@ -214,7 +215,7 @@ def learner_namespace(ns: str, robot: int) -> str:
 
 def params_nodes(args: "LaunchSettings") -> dict[str, list[str]]:
     """Each extra params-file option -> the nodes (fully qualified) it is passed to."""
-    from cbharl_sim.ros import graph
+    from cbharl_framework.ros import graph
 
     ns = graph_namespace(args.namespace)
     return {"--sim-params": [f"{ns}/{graph.SIMULATOR_NODE}"], "--retrieval-params": [f"{ns}/{graph.RETRIEVAL_NODE}"],
@@ -691,7 +692,7 @@ class Launcher:
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
 
-        from cbharl_sim.ros import graph
+        from cbharl_framework.ros import graph
 
         rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
         cli = ["--ros-args", *remap_args(self.ns)] if self.ns else None

@@ -49,12 +49,12 @@ from cbharl_agents.agent import LearnerNodeSettings, RobotAgent
 from cbharl_agents.checkpoint import CheckpointError
 from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.learner_protocol import WARNING_THROTTLE, LearnerProtocol
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
-from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import Component, interrupts_deferred, run_nodes
+from cbharl_framework.ros.params import ParameterBinding
+from cbharl_framework.ros.run import Component, interrupts_deferred, run_nodes
 from cbharl_sim.ros.scripted_attacker_node import robot_index
-from cbharl_sim.ros.writers import ADVICE, WriterWatch
+from cbharl_framework.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
 
 WATCHDOG_PERIOD = 0.1  # [s] lockstep: how often an unanswered question is checked for retry_period
@@ -331,7 +331,7 @@ class LearnerNode(Node):
             self.context.try_shutdown()
 
 
-#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_framework.ros.container``).
 #: ValueError: no attacker namespace; CheckpointError: a checkpoint that does not load.
 COMPONENT = Component("learner", LearnerNode, refusal_errors=(ValueError, CheckpointError),
                       before_destroy=LearnerNode.save_final_checkpoint)  # fmt: skip

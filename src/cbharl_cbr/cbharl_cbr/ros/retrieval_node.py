@@ -58,11 +58,11 @@ from rclpy.node import Node
 from cbharl_cbr import casebase
 from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings, Retriever
 from cbharl_cbr.tracker import NO_SUGGESTION, ActiveCase, TeamCaseTracker
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
-from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import Component, run_nodes
-from cbharl_sim.settings import SettingError
+from cbharl_framework.ros.params import ParameterBinding
+from cbharl_framework.ros.run import Component, run_nodes
+from cbharl_framework.settings import SettingError
 from cbharl_sim.vocabulary import ACTION_NONE, N_ATTACKERS, ROBOT_NAMES
 
 
@@ -228,7 +228,7 @@ class RetrievalNode(Node):
         return response
 
 
-#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_framework.ros.container``).
 COMPONENT = Component("retrieval", RetrievalNode, bad_start_errors=(SettingError, CaseBaseError))
 
 

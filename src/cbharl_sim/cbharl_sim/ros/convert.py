@@ -15,7 +15,7 @@ from cbharl_msgs.msg import FieldState, RobotState, TrialResult
 from geometry_msgs.msg import Point, Vector3
 
 from cbharl_sim.config import FIELD, SimConfig
-from cbharl_sim.settings import describe
+from cbharl_framework.settings import describe
 from cbharl_sim.soccer import FieldArrays, Observation
 from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, N_ROBOTS, OUTCOME_REWARD, ROBOT_NAMES, Outcome, Team
 

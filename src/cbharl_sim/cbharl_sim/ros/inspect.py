@@ -29,8 +29,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosidl_parser.definition import FLOATING_POINT_TYPES, AbstractNestedType, BasicType, NamespacedType
 
-from cbharl_sim import ros_env
-from cbharl_sim.inputs import InputFileError, parse_yaml
+from cbharl_framework import ros_env
+from cbharl_framework.inputs import InputFileError, parse_yaml
 
 
 class InspectError(Exception):

@@ -11,9 +11,9 @@ from __future__ import annotations
 from cbharl_msgs.msg import FieldState, RobotCommand
 from rclpy.node import Node
 
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.ros.convert import MalformedState, observation_from_msg
-from cbharl_sim.ros.run import Component, run_nodes
+from cbharl_framework.ros.run import Component, run_nodes
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES
 
@@ -52,7 +52,7 @@ class ScriptedAttackerNode(Node):
         self._answered = decision
 
 
-#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_framework.ros.container``).
 COMPONENT = Component("scripted_attacker", ScriptedAttackerNode, bad_start_errors=(), refusal_errors=(ValueError,))
 
 

@@ -55,14 +55,14 @@ from visualization_msgs.msg import MarkerArray
 
 from cbharl_sim import availability
 from cbharl_sim.config import SimConfig, SimulatorSettings
-from cbharl_sim.ros import graph
+from cbharl_framework.ros import graph
 from cbharl_sim.ros.convert import field_state_msg, time_msg, trial_result_msg
 from cbharl_sim.ros.markers import marker_array
-from cbharl_sim.ros.params import ParameterBinding
-from cbharl_sim.ros.run import Component, run_nodes
-from cbharl_sim.ros.writers import ADVICE, WriterWatch
+from cbharl_framework.ros.params import ParameterBinding
+from cbharl_framework.ros.run import Component, run_nodes
+from cbharl_framework.ros.writers import ADVICE, WriterWatch
 from cbharl_sim.seeding import check_run_seed
-from cbharl_sim.settings import SettingError
+from cbharl_framework.settings import SettingError
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, ROBOT_NAMES
 
@@ -482,7 +482,7 @@ class SimulatorNode(Node):
         self._diag_pub.publish(array)
 
 
-#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
+#: How a program runs this node (alone: :func:`main`; with others: ``cbharl_framework.ros.container``).
 COMPONENT = Component("simulator", SimulatorNode)
 
 

@@ -1,7 +1,7 @@
 """Settings dataclasses as ROS parameters, with their descriptions and ranges.
 
 :class:`ParameterBinding` declares every field of a settings dataclass
-(:mod:`cbharl_sim.settings`) as a parameter whose descriptor carries the field's
+(:mod:`cbharl_framework.settings`) as a parameter whose descriptor carries the field's
 description, range and read-only flag, checks start-up overrides and runtime
 changes with the field's own check, and keeps an instance of the dataclass
 current. A rejected runtime change leaves the node running with its old value.
@@ -18,7 +18,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from cbharl_sim.settings import SettingError, SettingSpec, describe
+from cbharl_framework.settings import SettingError, SettingSpec, describe
 
 T = TypeVar("T")
 

@@ -19,7 +19,7 @@ and marks the environment as done, and children inherit both.
 
 Run as a script, this module is the workspace wrapper (``tools/wsrun``)::
 
-    python src/cbharl_sim/cbharl_sim/ros_env.py COMMAND [ARG...]
+    python src/cbharl_framework/cbharl_framework/ros_env.py COMMAND [ARG...]
 
 It runs COMMAND in :func:`workspace_environ`, with the workspace's executables on
 ``PATH``. Pure Python: no rclpy.

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import re
 
-from cbharl_sim.inputs import InputFileError, read_yaml
+from cbharl_framework.inputs import InputFileError, read_yaml
 
 PARAMETERS_KEY = "ros__parameters"
 

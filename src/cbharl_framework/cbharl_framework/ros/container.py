@@ -1,9 +1,9 @@
 """Several of the project's nodes in one process, on one executor: a container (ROS 2 composition).
 
-    python -m cbharl_sim.ros.container --node MODULE [--ros-args ...] [--node MODULE [--ros-args ...]] ...
+    python -m cbharl_framework.ros.container --node MODULE [--ros-args ...] [--node MODULE [--ros-args ...]] ...
 
 Each ``MODULE`` is a node module of the project that declares its ``COMPONENT``
-(:class:`cbharl_sim.ros.run.Component`: ``cbharl_sim.ros.simulator_node``,
+(:class:`cbharl_framework.ros.run.Component`: ``cbharl_sim.ros.simulator_node``,
 ``cbharl_cbr.ros.retrieval_node``, ``cbharl_agents.ros.learner_node``,
 ``cbharl_sim.ros.scripted_attacker_node``); the arguments after it, up to the next
 ``--node``, are that node's own ``--ros-args`` (namespace, remappings, ``-p``,
@@ -26,11 +26,11 @@ from __future__ import annotations
 import importlib
 import sys
 
-from cbharl_sim.ros.run import Component, run_nodes
+from cbharl_framework.ros.run import Component, run_nodes
 
 PROGRAM = "container"
 NODE_OPTION = "--node"
-USAGE = f"usage: python -m cbharl_sim.ros.container {NODE_OPTION} MODULE [--ros-args ...] [{NODE_OPTION} MODULE ...]"
+USAGE = f"usage: python -m cbharl_framework.ros.container {NODE_OPTION} MODULE [--ros-args ...] [{NODE_OPTION} MODULE ...]"
 
 
 def parse(argv: list[str]) -> list[tuple[str, list[str]]]:

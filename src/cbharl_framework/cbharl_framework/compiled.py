@@ -27,7 +27,7 @@ import pathlib
 import numba
 
 #: The packages whose compiled functions call one another or compile in each other's constants.
-PACKAGES = ("cbharl_sim", "cbharl_cbr", "cbharl_agents")
+PACKAGES = ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents")
 _USER_CACHE_DIR = os.environ.get("NUMBA_CACHE_DIR", "")
 
 

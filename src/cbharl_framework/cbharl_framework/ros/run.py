@@ -16,12 +16,12 @@ start-up (``-p`` or a params file) that the node does not declare is a bad start
 parameter: it would otherwise be ignored without a word.
 
 :func:`run_nodes` does the same for several nodes in one process, on one executor
-(:mod:`cbharl_sim.ros.container`): each node is built with its own ``--ros-args``
+(:mod:`cbharl_framework.ros.container`): each node is built with its own ``--ros-args``
 (rclpy's ``cli_args``), a refusal names that node's program, every node's
 ``before_destroy`` runs even if another's fails, and the nodes must share one
 executor. Each node module declares its :class:`Component` for it.
 
-The executor is a setting of every node (:class:`cbharl_sim.config.NodeSettings`,
+The executor is a setting of every node (:class:`cbharl_framework.node_settings.NodeSettings`,
 parameter ``executor``, read-only), declared here once the node is made: ``single``
 spins rclpy's SingleThreadedExecutor; ``events`` rclpy's experimental C++
 EventsExecutor, in ``spin_once`` calls with a timeout (its ``spin()`` busy-waits while
@@ -31,7 +31,7 @@ EventsExecutor does not take guard conditions: a node posts work with
 fails (``SystemError: null argument to internal routine``) on a message for a
 subscription callback of two arguments (message and message info): under ``events``
 such a callback gets the message alone and an empty info, so the nodes' check for a
-second publisher on their topics (:class:`cbharl_sim.ros.writers.WriterWatch`, which
+second publisher on their topics (:class:`cbharl_framework.ros.writers.WriterWatch`, which
 reads the info's sequence numbers) sees nothing.
 """
 
@@ -54,11 +54,11 @@ from rclpy.node import Node
 from rclpy.subscription import Subscription
 from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
-from cbharl_sim import ros_env
-from cbharl_sim.config import NodeSettings
-from cbharl_sim.params_files import ParamsFileError, applies, params_file_sections
-from cbharl_sim.ros.params import ParameterBinding, exit_on_setting_error
-from cbharl_sim.settings import SettingError
+from cbharl_framework import ros_env
+from cbharl_framework.node_settings import NodeSettings
+from cbharl_framework.params_files import ParamsFileError, applies, params_file_sections
+from cbharl_framework.ros.params import ParameterBinding, exit_on_setting_error
+from cbharl_framework.settings import SettingError
 
 try:
     from rclpy._rclpy_pybind11 import RCLError

@@ -1,0 +1,1 @@
+"""The project's framework: what every package of cbharl builds on (see the package's description)."""

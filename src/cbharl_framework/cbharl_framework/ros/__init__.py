@@ -1,0 +1,1 @@
+"""The ROS plumbing every node uses: start-up and spinning, parameters, the container, file writers, the graph's names."""
