@@ -6,6 +6,7 @@ import dataclasses
 import errno
 import os
 import pathlib
+import re
 import select
 import signal
 import socket
@@ -25,6 +26,17 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 SIMULATOR = "cbharl_sim.ros.simulator_node"
 RETRIEVAL = "cbharl_cbr.ros.retrieval_node"
 LEARNER = "cbharl_agents.ros.learner_node"
+
+
+#: A line Fast DDS itself prints, e.g. "2026-12-20 08:07:07.882 [RTPS_TRANSPORT_SHM Error] Failed init_port ...": on a
+#: loaded machine its shared-memory port lock times out while a participant is created (eProsima/Fast-DDS#6117) and it
+#: says so, then goes on. Not the program's output: one-line checks leave it out.
+_FAST_DDS_LINE = re.compile(r"^(\x1b\[[0-9;]*m)*\d{4}-\d\d-\d\d \d\d:\d\d:\d\d\.\d+ (\x1b\[[0-9;]*m)*\[(\x1b\[[0-9;]*m)*RTPS_")
+
+
+def program_lines(text: str) -> list[str]:
+    """The lines of a program's output, without the middleware's own log lines (:data:`_FAST_DDS_LINE`)."""
+    return [line for line in text.strip().splitlines() if not _FAST_DDS_LINE.match(line)]
 
 
 def node_argv(module: str, *params: str, namespace: str | None = None) -> list[str]:

@@ -14,7 +14,7 @@ import sys
 import pytest
 from cbharl_msgs.msg import FieldState
 from diagnostic_msgs.msg import DiagnosticArray
-from rosprobe import RETRIEVAL, Probe, diagnostic_values, learner_argv, node_argv, simulator_argv, stop
+from rosprobe import RETRIEVAL, Probe, diagnostic_values, learner_argv, node_argv, program_lines, simulator_argv, stop
 
 from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.learner import LearnerConfig
@@ -57,7 +57,7 @@ def test_a_bad_start_parameter_stops_the_node_with_one_line_naming_it_its_value_
     result = subprocess.run(argv(f"{name}:={value}"), capture_output=True, text=True, timeout=60)
     assert result.returncode == 2, result.stderr
     expected = f"{program}: {name} = {value!r} is not allowed: expected {spec(cls, name).allowed()}"
-    assert result.stderr.strip().splitlines() == [expected]
+    assert program_lines(result.stderr) == [expected]
 
 
 # (node's command line, its name, a bad value, a read-only parameter, a good change)

@@ -17,7 +17,7 @@ import pytest
 from cbharl_msgs.msg import FieldState, LearningStats, TrialResult
 from conftest import wait_for_line
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rosprobe import Probe, diagnostic_values, learner_argv, simulator_argv
+from rosprobe import Probe, diagnostic_values, learner_argv, program_lines, simulator_argv
 
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
@@ -135,7 +135,7 @@ def test_a_corrupt_checkpoint_stops_the_learner_with_one_line_and_is_not_touched
     before = path.read_bytes()
     result = subprocess.run(learner("attacker1", "lockstep", tmp_path, "resume:=true"), capture_output=True, text=True, timeout=60)
     assert result.returncode == 1, result.stderr
-    lines = result.stderr.strip().splitlines()
+    lines = program_lines(result.stderr)
     assert lines == [f"learner: checkpoint {path}: corrupt (sha256 of the payload does not match the header)"], lines
     assert path.read_bytes() == before
 

@@ -22,7 +22,7 @@ from cbharl_msgs.srv import ResetTrial
 from std_srvs.srv import Trigger
 from conftest import other_domain, wait_for_line
 from launched import LaunchedGraph
-from rosprobe import RETRIEVAL, Probe, learner_argv, node_argv, simulator_argv, spin_all, stop
+from rosprobe import RETRIEVAL, Probe, learner_argv, node_argv, program_lines, simulator_argv, spin_all, stop
 from test_casebase import GOOD as GOOD_CASE
 from test_retrieval_node import ask, state_at_case
 
@@ -44,7 +44,7 @@ def probe():
 
 def one_line(result: subprocess.CompletedProcess) -> str:
     """The one line a program that refused to start printed (and nothing else: no traceback)."""
-    lines = (result.stdout + result.stderr).strip().splitlines()
+    lines = program_lines(result.stdout + result.stderr)
     assert len(lines) == 1, lines
     return lines[0]
 

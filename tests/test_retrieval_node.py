@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 from cbharl_msgs.srv import RetrieveCase
-from rosprobe import Probe
+from rosprobe import Probe, program_lines
 
 from cbharl_cbr.casebase import load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
@@ -117,7 +117,7 @@ def test_a_bad_case_file_stops_the_node_with_one_line(tmp_path):
         result = subprocess.run([*NODE, "--ros-args", "-p", f"case_file:={case_file}"], capture_output=True, text=True,
                                 timeout=60)  # fmt: skip
         assert result.returncode == 2, result.stderr
-        lines = result.stderr.strip().splitlines()
+        lines = program_lines(result.stderr)
         assert len(lines) == 1 and lines[0].startswith("retrieval: cannot load case file") and str(case_file) in lines[0]
 
 

@@ -348,6 +348,7 @@ class Launcher:
         self.out = pathlib.Path(args.out)
         self.children: dict[str, Child] = {}
         self.node_pids: dict[str, list[int]] = {}  # node spec name -> the pid of each start (<out>/logs/pids.json)
+        self.pids_unwritten = False  # a write of pids.json failed (warned once)
         self.rows: list[dict] = []  # one per trial result
         self.outcomes: list[int] = []
         self.stats_trial: list[int | None] = [None] * N_ATTACKERS  # trial of each learner's last statistics
@@ -436,7 +437,13 @@ class Launcher:
             self.expected_nodes[self.node_name(member)] += 1
             self.host[member.name] = spec.name
         self.node_pids.setdefault(spec.name, []).append(proc.pid)
-        atomic_write_text(self.out / "logs" / PIDS_FILE, json.dumps(self.node_pids))  # for tools that watch the run
+        try:  # for tools that watch the run; a run does not fail for it (a full disk fails it where it matters)
+            atomic_write_text(self.out / "logs" / PIDS_FILE, json.dumps(self.node_pids))
+        except OSError as err:
+            if not self.pids_unwritten:
+                self.pids_unwritten = True
+                self.warnings.append(f"cannot write logs/{PIDS_FILE} ({err.strerror or err}): it lists the nodes' pids "
+                                     f"up to its last write only")  # fmt: skip
         self.say(STARTED_LINE.format(name=spec.name, pid=proc.pid))
         return child
 
