@@ -42,6 +42,8 @@ TABLES = (
     ("cbharl_agents.protocol:ExperimentConfig", "learners-and-experiment.md"),
     ("cbharl_agents.ros.launch:LaunchSettings", "graph-and-launcher.md"),
     ("cbharl_sim.config:NodeSettings", "graph-and-launcher.md"),
+    ("cbharl_sim.recording:RecorderSettings", "ros-tools.md"),
+    ("cbharl_sim.live_view:FoxgloveSettings", "ros-tools.md"),
 )
 
 DOCS = REPO / "docs"

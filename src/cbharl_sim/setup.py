@@ -23,6 +23,8 @@ setup(
         "console_scripts": [
             "simulator = cbharl_sim.ros.simulator_node:main",
             "scripted_attacker = cbharl_sim.ros.scripted_attacker_node:main",
+            "recorder = cbharl_sim.ros.recorder_node:main",
+            "foxglove_bridge = cbharl_sim.ros.foxglove_node:main",
             "cbharl-inspect = cbharl_sim.ros.inspect:main",
             "cbharl-picture = cbharl_sim.render:main",
         ],

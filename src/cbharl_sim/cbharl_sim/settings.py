@@ -176,7 +176,7 @@ def _option_type(spec: SettingSpec):
     return convert
 
 
-def add_options(parser: Any, cls: type, *, unset: bool = False, label: str = "default") -> None:
+def add_options(parser: Any, cls: type, *, unset: bool = False, label: str = "default") -> dict[str, argparse.Action]:
     """Add an option to ``parser`` (or an argument group) for every setting of ``cls``.
 
     ``--name-with-dashes``, dest the field's name; its help is the description, the
@@ -184,23 +184,25 @@ def add_options(parser: Any, cls: type, *, unset: bool = False, label: str = "de
     parsed (argparse then stops with one line naming the option, the value and what
     is allowed). A ``bool`` setting (default false) is a flag, a ``tuple[str, ...]`` one
     is repeatable. ``unset``: every option defaults to None (for callers that merge
-    the given options over other values), else to the field's default.
+    the given options over other values), else to the field's default. Returns the options by field name.
     """
+    actions = {}
     for spec in describe(cls):
         default = None if unset else list(spec.default) if spec.type is tuple else spec.default
         shown = "" if spec.default in (None, "") or spec.type is tuple else f" ({label}: {spec.default})"
         if spec.type is bool:
             if spec.default is not False:
                 raise TypeError(f"{cls.__name__}.{spec.name}: a flag must default to false")
-            parser.add_argument(option_name(spec), dest=spec.name, action="store_true", default=default,
-                                help=spec.description.replace("%", "%%"))  # fmt: skip
+            actions[spec.name] = parser.add_argument(option_name(spec), dest=spec.name, action="store_true", default=default,
+                                                     help=spec.description.replace("%", "%%"))  # fmt: skip
             continue
         metavar = "{" + ",".join(str(c) for c in spec.choices) + "}" if spec.choices else spec.name.upper()
-        parser.add_argument(
+        actions[spec.name] = parser.add_argument(
             option_name(spec), dest=spec.name, type=_option_type(spec), default=default, metavar=metavar,
             action="append" if spec.type is tuple else "store",
             help=(f"{spec.description}; {spec.allowed()}{shown}" if spec.type is not tuple else spec.description).replace("%", "%%"),
         )  # fmt: skip
+    return actions
 
 
 def validate(obj: Any, where: str = "") -> None:

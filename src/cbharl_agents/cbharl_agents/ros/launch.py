@@ -73,6 +73,8 @@ from cbharl_agents.learner import LearnerConfig
 from cbharl_cbr.retrieval import RetrievalConfig, RetrievalNodeSettings
 from cbharl_sim import ros_env
 from cbharl_sim.config import NodeSettings, SimConfig, SimulatorSettings
+from cbharl_sim.live_view import FoxgloveSettings
+from cbharl_sim.recording import RecorderSettings
 from cbharl_sim.inputs import InputFileError, read_input
 from cbharl_sim.params_files import ParamsFileError, applies, params_file_sections
 from cbharl_sim.settings import SettingError, add_options, build, describe, setting, setting_of
@@ -98,7 +100,11 @@ NODE_SETTINGS = {  # node -> the settings dataclasses it declares as parameters
     "simulator": (SimulatorSettings, SimConfig),
     "retrieval": (RetrievalNodeSettings, RetrievalConfig),
     "learner": (LearnerNodeSettings, LearnerConfig),
+    "recorder": (RecorderSettings,),
+    "foxglove_bridge": (FoxgloveSettings,),
 }
+#: --record and --foxglove: node spec name -> its module. They start before the other nodes (see start_tools).
+TOOL_MODULES = {"recorder": "cbharl_sim.ros.recorder_node", "foxglove_bridge": "cbharl_sim.ros.foxglove_node"}
 CONTAINER, CONTAINER_MODULE = container.PROGRAM, container.__name__  # --compose: the one process
 STARTED_LINE = "started {name} (pid {pid})"  # said at each start of a node; read back by started_pids
 
@@ -164,6 +170,12 @@ class LaunchSettings:
     retrieval_params: tuple[str, ...] = setting((), "Extra params file for the retrieval service, after the launcher's (repeatable)")
     no_progress: bool = setting(False, "No live progress line")
     quiet: bool = setting(False, "No progress line, no messages but errors, no table")
+    record: str = setting("", "Record every topic of the graph to this new MCAP file, in ros2 bag's layout (the recorder "
+                              "node, cbharl_sim.ros.recorder_node); empty: no recording")
+    foxglove: int | None = setting_of(FoxgloveSettings, "port", default=None, description=(
+        f"Serve the live field to Foxglove (WebSocket) on this port (--foxglove alone: {FoxgloveSettings().port}; 0: any free "
+        "port); unset: no live view"))  # fmt: skip
+    foxglove_host: str = setting_of(FoxgloveSettings, "host")
 
 
 # Started in each child before its module: the child gets SIGTERM if the launcher dies
@@ -382,7 +394,7 @@ class Launcher:
         sim["markers_hz"] = float(a.markers_hz)
         if a.compose:
             sim["start_paused"] = True  # every node starts at once: the simulator waits for the resume
-        specs = [NodeSpec("simulator", "cbharl_sim.ros.simulator_node", ns, sim, list(a.sim_params))]
+        specs = self.tool_specs() + [NodeSpec("simulator", "cbharl_sim.ros.simulator_node", ns, sim, list(a.sim_params))]
         if a.algorithm in algorithms.GRAPH_CASES:
             retrieval = {"executor": a.executor} | ({"case_file": a.case_file} if a.case_file else {})
             specs.append(NodeSpec("retrieval", "cbharl_cbr.ros.retrieval_node", ns, retrieval, list(a.retrieval_params)))
@@ -396,6 +408,35 @@ class Launcher:
                          list(a.learner_params))
             )  # fmt: skip
         return specs
+
+    def tool_specs(self) -> list[NodeSpec]:
+        """The nodes of --record and --foxglove."""
+        a = self.args
+        tools = {"recorder": {"path": str(pathlib.Path(a.record).absolute())} if a.record else None,
+                 "foxglove_bridge": {"port": a.foxglove, "host": a.foxglove_host} if a.foxglove is not None else None}
+        return [NodeSpec(name, TOOL_MODULES[name], self.ns, {"executor": a.executor} | params)
+                for name, params in tools.items() if params is not None]  # fmt: skip
+
+    def start_tools(self, specs: dict[str, NodeSpec]) -> bool:
+        """Start the nodes of --record and --foxglove, each in its process, and wait until they take this graph's
+        topics: they then get every message from the first. (With --compose they are in the container.)"""
+        tools = [specs[name] for name in TOOL_MODULES if name in specs]
+        if self.args.compose or not tools:
+            return True
+        for spec in tools:
+            self.start(spec)
+
+        def taking() -> bool:
+            from rclpy.node import NodeNameNonExistentError
+
+            try:
+                return all(any(topic == self.result_sub.topic_name
+                               for topic, _ in self.node.get_subscriber_names_and_types_by_node(spec.name, spec.namespace or "/"))
+                           for spec in tools)  # fmt: skip
+            except NodeNameNonExistentError:  # not seen yet
+                return False
+
+        return self.wait_until(taking, " and ".join(spec.name for spec in tools), START_TIMEOUT, [spec.name for spec in tools])
 
     def ros_args(self, spec: NodeSpec) -> list[str]:
         """Node ``spec``'s ``--ros-args`` (its params file written first)."""
@@ -931,6 +972,9 @@ class Launcher:
         def learners_up() -> bool:
             return all(sub.get_publisher_count() > 0 for sub in self.stats_subs)
 
+        if not self.start_tools(specs):
+            return 1
+
         if a.compose:
             # Every node at once, in one process; the simulator starts paused until every node is seen.
             self.start(NodeSpec(CONTAINER, CONTAINER_MODULE, "", {}), list(specs.values()))
@@ -1129,7 +1173,8 @@ def check_input_file(option: str, path: str) -> str:
 def parser() -> argparse.ArgumentParser:
     """The launcher's command line: one option per field of :class:`LaunchSettings`."""
     result = _Parser(prog="cbharl-launch", description=__doc__.splitlines()[0])
-    add_options(result, LaunchSettings)
+    foxglove = add_options(result, LaunchSettings)["foxglove"]
+    foxglove.nargs, foxglove.const, foxglove.metavar = "?", FoxgloveSettings().port, "PORT"  # --foxglove alone: the default port
     return result
 
 

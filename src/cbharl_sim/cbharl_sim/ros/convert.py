@@ -15,11 +15,11 @@ from cbharl_msgs.msg import FieldState, RobotState, TrialResult
 from geometry_msgs.msg import Point, Vector3
 
 from cbharl_sim.config import FIELD, SimConfig
+from cbharl_sim.field_drawing import FRAME_ID
 from cbharl_sim.settings import describe
 from cbharl_sim.soccer import FieldArrays, Observation
 from cbharl_sim.vocabulary import ACTION_NONE, N_ACTIONS, N_ROBOTS, OUTCOME_REWARD, ROBOT_NAMES, Outcome, Team
 
-FRAME_ID = "field"
 #: [m] how far beyond the carpet's edge a position may lie: robots stay on the carpet and the
 #: ball leaves it only by a tick's roll after it crossed a line (the trial ends there), so a
 #: position beyond this describes no field.

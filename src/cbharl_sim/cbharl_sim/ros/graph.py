@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES
+
 # Topics (message types and QoS in docs/graph-and-launcher.md, section "Graph").
 FIELD_STATE = "/field_state"  # cbharl_msgs/msg/FieldState, one per simulator tick
 TRIAL_RESULT = "/trial_result"  # cbharl_msgs/msg/TrialResult, one per trial
@@ -24,6 +26,7 @@ CASE_SUGGESTION = "/case_suggestion"  # cbharl_msgs/msg/CaseSuggestion, by the C
 RETRIEVE_CASE = "/retrieve_case"  # cbharl_msgs/srv/RetrieveCase, served by the CBR node
 #: The nodes' names (a learner's namespace is its robot's: /attacker1/learner).
 SIMULATOR_NODE, RETRIEVAL_NODE, LEARNER_NODE = "simulator", "retrieval", "learner"
+RECORDER_NODE, FOXGLOVE_NODE = "recorder", "foxglove_bridge"  # the tools that take every topic (cbharl_sim.ros.topics)
 RESET_TRIAL = "~/reset_trial"  # cbharl_msgs/srv/ResetTrial, private to the simulator
 PAUSE = "~/pause"  # private to the simulator
 RESUME = "~/resume"  # private to the simulator
@@ -149,3 +152,25 @@ def wiring(cases: bool = True) -> list[tuple[str, str, str]]:
         edges += [(retrieval, SUBSCRIBES, FIELD_STATE), (retrieval, PUBLISHES, CASE_SUGGESTION),
                   (retrieval, SERVES, RETRIEVE_CASE), ("/launcher", CALLS, RETRIEVE_CASE)]  # fmt: skip
     return edges
+
+
+#: Every topic of the graph with its type and QoS, by name: absolute, or (``ROBOT_TOPICS``) relative to an
+#: attacker's namespace. A recorder or viewer subscribes them at start, before anything publishes.
+GRAPH_TOPICS = {
+    FIELD_STATE: ("cbharl_msgs/msg/FieldState", FIELD_STATE_QOS),
+    TRIAL_RESULT: ("cbharl_msgs/msg/TrialResult", TRIAL_RESULT_QOS),
+    FIELD_MARKERS: ("visualization_msgs/msg/MarkerArray", MARKERS_QOS),
+    CLOCK: ("rosgraph_msgs/msg/Clock", CLOCK_QOS),
+    DIAGNOSTICS: ("diagnostic_msgs/msg/DiagnosticArray", DIAGNOSTICS_QOS),
+    CASE_SUGGESTION: ("cbharl_msgs/msg/CaseSuggestion", CASE_SUGGESTION_QOS),
+}
+ROBOT_TOPICS = {
+    COMMAND: ("cbharl_msgs/msg/RobotCommand", COMMAND_QOS),
+    LEARNING_STATS: ("cbharl_msgs/msg/LearningStats", LEARNING_STATS_QOS),
+}
+
+
+def graph_topics() -> list[tuple[str, str, QoSProfile]]:
+    """``(name, type, QoS)`` of every topic of the graph; the attackers' names relative (``attacker1/command``)."""
+    robots = [(f"{robot}/{name}", kind, qos) for robot in ROBOT_NAMES[:N_ATTACKERS] for name, (kind, qos) in ROBOT_TOPICS.items()]
+    return [(name, kind, qos) for name, (kind, qos) in GRAPH_TOPICS.items()] + robots
