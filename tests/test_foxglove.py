@@ -123,10 +123,16 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
     assert channels[graph.FIELD_STATE]["encoding"] == "cdr" and channels[graph.FIELD_STATE]["schemaEncoding"] == "ros2msg"
     assert channels[SCENE_TOPIC]["schemaName"] == "foxglove.SceneUpdate"
     assert deserialize_message(states[0], FieldState).robots[0].name == "attacker1", "a served CDR state decodes"
+    assert received, "the test's subscriber received no state"
+    first = min(received)  # states published before its subscription matched reach the bridge only: not judged
+    judged = 0
     for frame in frames:
         entities = {entity.id: entity for entity in frame.entities}
         meta = {kv.key: kv.value for kv in entities["robots"].metadata}
         key = (int(meta["trial"]), int(meta["step"]))
+        if key < first:
+            continue
+        judged += 1
         assert key in received, f"a scene of trial {key[0]}, step {key[1]}: a state the simulator never published"
         state = received[key][0]
         for r, cylinder in enumerate(entities["robots"].cylinders):
@@ -140,3 +146,4 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
         assert entities["status"].texts[0].text.startswith(f"trial {key[0]}, step {key[1]} | case: ")
         assert len(entities["field_lines"].lines[0].points) > 8 and len(entities["goals"].cubes) == 2
         assert len(entities["home_regions"].cubes) == 2
+    assert judged >= FRAMES // 2, f"only {judged} of {len(frames)} scene frames came after the test's first state"
