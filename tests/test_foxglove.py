@@ -9,6 +9,12 @@ and ``/field_state`` as the CDR bytes of the graph's own message. Each scene fra
 exactly the state of its (trial, step) that the test's own subscriber of ``/field_state``
 received in the same run: the robots' positions and headings, the ball. The server listens on
 127.0.0.1 only.
+
+The test's subscriber matches the simulator's publisher (volatile) whenever discovery gets
+there, possibly after the bridge (in the graph's process) has shown states it never got: so
+the client connects only once the subscriber has its first state (the bridge takes
+``/field_state`` from a client's subscription on), and the frames are judged once the
+subscriber has a state later than any of theirs.
 """
 
 from __future__ import annotations
@@ -87,12 +93,23 @@ async def watch(port: int, deadline: float) -> tuple[str, dict, list, list[bytes
         return ws.subprotocol, channels, frames, states
 
 
+def frame_key(frame) -> tuple[int, int]:
+    """(trial, step) of the state a scene frame shows."""
+    meta = {kv.key: kv.value for kv in next(entity for entity in frame.entities if entity.id == "robots").metadata}
+    return int(meta["trial"]), int(meta["step"])
+
+
 def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
     port = free_port()
     probe = Probe("foxglove_test")
     received: dict[tuple[int, int], list[FieldState]] = {}
-    probe.node.create_subscription(FieldState, graph.FIELD_STATE, lambda m: received.setdefault((m.trial, m.step), []).append(m),
-                                   graph.FIELD_STATE_QOS)  # fmt: skip
+    latest: list[tuple[int, int]] = []  # (trial, step) of the last state received
+
+    def on_state(msg: FieldState) -> None:
+        received.setdefault((msg.trial, msg.step), []).append(msg)
+        latest[:] = [(msg.trial, msg.step)]
+
+    probe.node.create_subscription(FieldState, graph.FIELD_STATE, on_state, graph.FIELD_STATE_QOS)
     stop = threading.Event()
     spinner = threading.Thread(target=lambda: [probe.executor.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
     spinner.start()
@@ -101,8 +118,16 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
          "--executor", "events", "--no-progress", "--quiet", "--out", str(tmp_path / "out"), "--foxglove", str(port)],
         stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True,
     )  # fmt: skip
+    deadline = time.monotonic() + TIMEOUT
+
+    def wait_for(condition, what: str) -> None:
+        while not condition():
+            assert launcher.poll() is None, f"the launcher ended while waiting for {what}"
+            assert time.monotonic() < deadline, f"timed out after {TIMEOUT:g} s waiting for {what}"
+            time.sleep(0.05)
+
     try:
-        deadline = time.monotonic() + TIMEOUT
+        wait_for(lambda: latest, "the test's subscriber's first state")
         while True:  # the server comes up with the graph
             try:
                 subprotocol, channels, frames, states = asyncio.run(watch(port, deadline))
@@ -111,7 +136,8 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
                 assert launcher.poll() is None and time.monotonic() < deadline, "the Foxglove server did not come up"
                 time.sleep(0.5)
         listening = [c.laddr for c in psutil.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN and c.laddr.port == port]
-        time.sleep(1.0)  # the last states the frames show reach the test's subscriber too
+        last_shown = max(frame_key(frame) for frame in frames)
+        wait_for(lambda: latest[0] > last_shown, "a state after the frames' at the test's subscriber")  # it has theirs
     finally:
         os.killpg(launcher.pid, signal.SIGINT)
         launcher.wait(timeout=60)
@@ -123,16 +149,9 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
     assert channels[graph.FIELD_STATE]["encoding"] == "cdr" and channels[graph.FIELD_STATE]["schemaEncoding"] == "ros2msg"
     assert channels[SCENE_TOPIC]["schemaName"] == "foxglove.SceneUpdate"
     assert deserialize_message(states[0], FieldState).robots[0].name == "attacker1", "a served CDR state decodes"
-    assert received, "the test's subscriber received no state"
-    first = min(received)  # states published before its subscription matched reach the bridge only: not judged
-    judged = 0
     for frame in frames:
         entities = {entity.id: entity for entity in frame.entities}
-        meta = {kv.key: kv.value for kv in entities["robots"].metadata}
-        key = (int(meta["trial"]), int(meta["step"]))
-        if key < first:
-            continue
-        judged += 1
+        key = frame_key(frame)
         assert key in received, f"a scene of trial {key[0]}, step {key[1]}: a state the simulator never published"
         state = received[key][0]
         for r, cylinder in enumerate(entities["robots"].cylinders):
@@ -146,4 +165,3 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
         assert entities["status"].texts[0].text.startswith(f"trial {key[0]}, step {key[1]} | case: ")
         assert len(entities["field_lines"].lines[0].points) > 8 and len(entities["goals"].cubes) == 2
         assert len(entities["home_regions"].cubes) == 2
-    assert judged >= FRAMES // 2, f"only {judged} of {len(frames)} scene frames came after the test's first state"

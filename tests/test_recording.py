@@ -6,18 +6,28 @@ definitions the recorder writes must be right for any message to decode). Each i
 compared, message by message, with what a subscriber of the test received in the same run:
 
 * a CB-HAQL run of ``cbharl-launch --record`` (every node in one process): every message of
-  the graph's topics, its CDR bytes and its decoded fields, equal and in order; the
-  ros2 bag layout (profile, schema and message encodings, the rosbag2 metadata record,
-  the QoS metadata) and FieldState's schema: the installed .msg texts in rosbag2's order;
+  the graph's topics the subscriber received, its CDR bytes and its decoded fields, equal
+  and in order; the recording from the run's first state on, with every trial the launcher
+  counted; the ros2 bag layout (profile, schema and message encodings, the rosbag2 metadata
+  record, the QoS metadata) and FieldState's schema: the installed .msg texts in rosbag2's order;
 * a recorder of its own, SIGKILLed mid-run: its file is still read whole, and what it
-  holds is, per topic, the first messages the subscriber received;
+  holds is, per topic, one run of the messages the subscriber received, up to the kill;
 * a recorder whose writes fail mid-run (a file size limit, as a full disk): one line,
   exit 2, and the file still holds every chunk written before; a path it cannot create,
   an existing file, a device with no space: one line, exit 2, before anything is written.
+
+The test's subscriber and a recorder of its own process match the simulator's publishers
+(volatile: no history for a late reader) whenever discovery gets there, at times after its
+first messages: so the runs are long (``ENDLESS`` trials) and stopped once the messages the
+test needs have come, and each subscriber's messages are compared from its first on. A
+recorder in the graph's process (``cbharl-launch --record --compose``) matches at once and
+holds everything from the run's first state; that is checked against the launcher's own
+trials.csv.
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import os
 import pathlib
@@ -27,9 +37,11 @@ import subprocess
 import sys
 
 import pytest
+from cbharl_msgs.msg import FieldState, TrialResult
 from rclpy.serialization import deserialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.interfaces import MessageDefinitionFormat
+from std_srvs.srv import Trigger
 
 from cbharl_sim.recording import DEFINITION_SEPARATOR, PROVISIONAL_END
 from cbharl_sim.ros import graph
@@ -43,6 +55,8 @@ RECORDER = "cbharl_sim.ros.recorder_node"
 COMPARED = [graph.FIELD_STATE, graph.TRIAL_RESULT, graph.CASE_SUGGESTION, "/attacker1/command", "/attacker2/command",
             "/attacker1/learning_stats", "/attacker2/learning_stats"]  # fmt: skip
 TIMEOUT = 360.0
+ENDLESS = "100000"  # trials: more than any test waits for; the test stops the run (Ctrl-C)
+TRIALS = 12  # whole trials the subscriber sees in the launcher's recorded run
 
 
 def launcher_argv(out: pathlib.Path, *options: str) -> list[str]:
@@ -66,6 +80,32 @@ class Subscriber:
     def spin_while(self, running, timeout: float = TIMEOUT) -> None:
         self.probe.spin_until(lambda: not running(), timeout, "the run to end")
         self.probe.spin_for(1.0)  # the last messages in flight
+
+    def whole_trials(self) -> int:
+        """Trials whose every state came to this subscriber: those after the trial of its first state."""
+        states, results = self.received[graph.FIELD_STATE], self.received[graph.TRIAL_RESULT]
+        if not states or not results:
+            return 0
+        return deserialize_message(results[-1], TrialResult).trial - deserialize_message(states[0], FieldState).trial
+
+    def spin_until_quiet(self, quiet: float = 2.0) -> None:
+        """Spin until no message has come for ``quiet`` seconds (a paused graph's last messages are in)."""
+        while True:
+            before = sum(len(messages) for messages in self.received.values())
+            self.probe.spin_for(quiet)
+            if sum(len(messages) for messages in self.received.values()) == before:
+                return
+
+
+def stop(proc: subprocess.Popen) -> None:
+    """Ctrl-C to ``proc``'s process group, as a user stops a run; SIGKILL if it has not ended within TIMEOUT."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGINT)
+    try:
+        proc.wait(timeout=TIMEOUT)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
 
 
 def read_recording(path: pathlib.Path):
@@ -106,6 +146,25 @@ def assert_same_messages(recorded: list, received: list[bytes], type_name: str, 
         assert plain(decoded) == plain(deserialize_message(raw, cls)), f"{topic} message {k}: decoded fields differ"
 
 
+def overlap(recorded: list, received: list[bytes], topic: str) -> tuple[int, int]:
+    """``(k, j)``: ``recorded[k:]`` is ``received[j:]``'s first messages, ``k`` or ``j`` 0.
+
+    A recording cut by a kill and a subscriber's messages are two runs of one stream, each from
+    where its subscription matched: the later one starts inside the other (``k`` 0: the recorder
+    matched no earlier than the subscriber; ``j`` 0: the subscriber matched later, after ``k``
+    recorded messages). The first alignment found, ``(0, 0)`` if they started together.
+    """
+    recorded_raw, received_raw = [aligned(raw) for raw, _ in recorded], [aligned(raw) for raw in received]
+    for j in range(len(received_raw)):
+        if received_raw[j : j + len(recorded_raw)] == recorded_raw:
+            return 0, j
+    for k in range(1, len(recorded_raw)):
+        if recorded_raw[k:] == received_raw[: len(recorded_raw) - k]:
+            return k, 0
+    raise AssertionError(f"{topic}: the recording ({len(recorded_raw)} messages) is no run of the subscriber's "
+                         f"({len(received_raw)}), nor do they start inside it")  # fmt: skip
+
+
 def installed_msg(type_name: str) -> str:
     from ament_index_python.packages import get_package_share_directory
 
@@ -115,12 +174,21 @@ def installed_msg(type_name: str) -> str:
 
 @pytest.fixture(scope="module")
 def launcher_recording(tmp_path_factory):
+    """(the recording, the test's subscriber, the launcher's output folder) of a ``cbharl-launch --record`` run
+    stopped once the subscriber has seen TRIALS whole trials: paused, its last messages in, then Ctrl-C. (A run of a
+    fixed length can end, on an idle machine, before the subscriber has matched and received anything.)"""
     tmp = tmp_path_factory.mktemp("recording")
     subscriber = Subscriber()
     log = open(tmp / "launcher.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen(launcher_argv(tmp / "out", "--trials", "12", "--record", str(tmp / "run.mcap")),
+    proc = subprocess.Popen(launcher_argv(tmp / "out", "--trials", ENDLESS, "--record", str(tmp / "run.mcap")),
                             stdout=log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
     try:
+        subscriber.probe.spin_until(lambda: subscriber.whole_trials() >= TRIALS or proc.poll() is not None, TIMEOUT,
+                                    f"{TRIALS} whole trials at the test's subscriber")  # fmt: skip
+        assert proc.poll() is None, "the launcher ended before the subscriber saw the trials"
+        assert subscriber.probe.call(Trigger, "/simulator/pause", Trigger.Request(), resend_every=2.0).success
+        subscriber.spin_until_quiet()
+        stop(proc)
         subscriber.spin_while(lambda: proc.poll() is None)
     finally:
         if proc.poll() is None:
@@ -128,22 +196,30 @@ def launcher_recording(tmp_path_factory):
         proc.wait()
         log.close()
         subscriber.probe.close()
-    assert proc.returncode == 0, (tmp / "launcher.log").read_text()
-    return tmp / "run.mcap", subscriber
+    assert proc.returncode == 130, (tmp / "launcher.log").read_text()  # interrupted, everything written
+    return tmp / "run.mcap", subscriber, tmp / "out"
 
 
 def test_a_launcher_recording_holds_every_message_the_graph_sent(launcher_recording):
-    path, subscriber = launcher_recording
+    path, subscriber, out = launcher_recording
     recorded, _ = read_recording(path)
     for topic in COMPARED:
-        assert subscriber.received[topic], f"the subscriber got nothing on {topic}"
-        assert_same_messages(recorded.get(topic, []), subscriber.received[topic], subscriber.types[topic], topic)
-    assert len(subscriber.received[graph.TRIAL_RESULT]) == 12
+        received = subscriber.received[topic]
+        assert received, f"the subscriber got nothing on {topic}"
+        # The subscriber's messages are the recording's last ones (before it matched, only the recorder got them).
+        assert_same_messages(recorded.get(topic, [])[-len(received) :], received, subscriber.types[topic], topic)
+    assert subscriber.whole_trials() >= TRIALS
+    states = [state for _, state in recorded[graph.FIELD_STATE]]
+    assert (states[0].trial, states[0].step) == (0, 0), "the recording starts with the run's first state"
+    trials = [(int(row["trial"]), int(row["steps"])) for row in csv.DictReader((out / "trials.csv").open())]
+    assert [(result.trial, result.steps) for _, result in recorded[graph.TRIAL_RESULT]] == trials, "every trial played"
+    ends = {(state.trial, state.step) for state in states if state.done}
+    assert all(trial in ends for trial in trials), "every trial's last state is recorded"
     assert recorded[graph.CLOCK] and recorded["/rosout"], "the other topics of the graph are recorded too"
 
 
 def test_a_recording_has_ros2_bags_mcap_layout(launcher_recording):
-    path, _ = launcher_recording
+    path, _, _ = launcher_recording
     _, connections = read_recording(path)  # rosbags refuses a profile other than ros2
     for topic, connection in connections.items():
         assert connection.ext.serialization_format == "cdr", topic
@@ -180,29 +256,36 @@ def test_a_killed_recorder_leaves_a_file_that_reads_whole(tmp_path):
     path = tmp_path / "killed.mcap"
     recorder = subprocess.Popen(recorder_argv(path, "chunk_size:=4096"), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                                 start_new_session=True)  # fmt: skip
-    launcher = subprocess.Popen(launcher_argv(tmp_path / "out", "--trials", "40"), stdout=subprocess.DEVNULL,
+    launcher = subprocess.Popen(launcher_argv(tmp_path / "out", "--trials", ENDLESS), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+    states = subscriber.received[graph.FIELD_STATE]
     try:
-        subscriber.probe.spin_until(lambda: len(subscriber.received[graph.FIELD_STATE]) >= 200 or launcher.poll() is not None,
-                                    TIMEOUT, "200 states, many chunks of the recording")  # fmt: skip
+        subscriber.probe.spin_until(lambda: (len(states) >= 200 and path.exists() and path.stat().st_size >= 40 * 4096)
+                                    or launcher.poll() is not None or recorder.poll() is not None,
+                                    TIMEOUT, "200 states at the subscriber, 40 chunks in the recording")  # fmt: skip
+        assert launcher.poll() is None and recorder.poll() is None, "the run or the recorder ended before the kill"
         os.killpg(recorder.pid, signal.SIGKILL)
         recorder.wait()
-        subscriber.spin_while(lambda: launcher.poll() is None)
+        at_kill = len(states)
+        subscriber.probe.spin_until(lambda: len(states) >= at_kill + 100 or launcher.poll() is not None, TIMEOUT,
+                                    "100 states after the kill")  # fmt: skip
+        assert launcher.poll() is None, "the run ended"
     finally:
-        for proc in (recorder, launcher):
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        if recorder.poll() is None:
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait()
+        stop(launcher)
         subscriber.probe.close()
-    assert launcher.returncode == 0
     assert path.read_bytes().endswith(PROVISIONAL_END), "the file ends where its last complete chunk does"
     recorded, _ = read_recording(path)
-    states = recorded.get(graph.FIELD_STATE, [])
-    assert len(states) >= 20, f"only {len(states)} states recorded before the kill"
-    assert len(states) < len(subscriber.received[graph.FIELD_STATE]), "the kill came before the end of the run"
     for topic in COMPARED:
-        first = recorded.get(topic, [])
-        assert_same_messages(first, subscriber.received[topic][: len(first)], subscriber.types[topic], topic)
+        topic_recorded, received = recorded.get(topic, []), subscriber.received[topic]
+        k, j = overlap(topic_recorded, received, topic)
+        assert topic_recorded, f"nothing of {topic} recorded before the kill"
+        assert_same_messages(topic_recorded[k:], received[j : j + len(topic_recorded) - k], subscriber.types[topic], topic)
+        if topic == graph.FIELD_STATE:
+            assert len(topic_recorded) - k >= 20, f"only {len(topic_recorded) - k} states recorded while the subscriber took them"
+            assert j + len(topic_recorded) - k < len(received), "the kill came before the end of the run"
 
 
 def limit_file_size(limit: int):
@@ -216,15 +299,15 @@ def test_a_recorder_whose_writes_fail_stops_with_one_line_and_keeps_its_chunks(t
     path = tmp_path / "full.mcap"
     recorder = subprocess.Popen(recorder_argv(path, "chunk_size:=4096"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, start_new_session=True, preexec_fn=limit_file_size(150_000))  # fmt: skip
-    launcher = subprocess.Popen(launcher_argv(tmp_path / "out", "--trials", "40"), stdout=subprocess.DEVNULL,
+    launcher = subprocess.Popen(launcher_argv(tmp_path / "out", "--trials", ENDLESS), stdout=subprocess.DEVNULL,
                                 stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
     try:
-        _, err = recorder.communicate(timeout=TIMEOUT)
+        _, err = recorder.communicate(timeout=TIMEOUT)  # it stops once its file reaches the limit
     finally:
-        for proc in (recorder, launcher):
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
+        if recorder.poll() is None:
+            os.killpg(recorder.pid, signal.SIGKILL)
+            recorder.wait()
+        stop(launcher)
     lines = [line for line in err.splitlines() if line.startswith("recorder:")]
     assert recorder.returncode == 2, err
     assert len(lines) == 1 and "cannot write it (File too large)" in lines[0] and str(path) in lines[0], err
