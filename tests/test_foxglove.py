@@ -113,16 +113,18 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
     stop = threading.Event()
     spinner = threading.Thread(target=lambda: [probe.executor.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
     spinner.start()
-    launcher = subprocess.Popen(
-        [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--trials", "100000", "--compose",
-         "--executor", "events", "--no-progress", "--quiet", "--out", str(tmp_path / "out"), "--foxglove", str(port)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT, start_new_session=True,
-    )  # fmt: skip
+    log_path = tmp_path / "launcher.log"
+    with log_path.open("w") as log:
+        launcher = subprocess.Popen(
+            [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--trials", "100000", "--compose",
+             "--executor", "events", "--no-progress", "--quiet", "--out", str(tmp_path / "out"), "--foxglove", str(port)],
+            stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        )  # fmt: skip
     deadline = time.monotonic() + TIMEOUT
 
     def wait_for(condition, what: str) -> None:
         while not condition():
-            assert launcher.poll() is None, f"the launcher ended while waiting for {what}"
+            assert launcher.poll() is None, f"the launcher ended while waiting for {what}: {log_path.read_text()}"
             assert time.monotonic() < deadline, f"timed out after {TIMEOUT:g} s waiting for {what}"
             time.sleep(0.05)
 
@@ -133,17 +135,23 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
                 subprotocol, channels, frames, states = asyncio.run(watch(port, deadline))
                 break
             except OSError:
-                assert launcher.poll() is None and time.monotonic() < deadline, "the Foxglove server did not come up"
+                assert launcher.poll() is None and time.monotonic() < deadline, \
+                    f"the Foxglove server did not come up: {log_path.read_text()}"
                 time.sleep(0.5)
         listening = [c.laddr for c in psutil.net_connections(kind="tcp") if c.status == psutil.CONN_LISTEN and c.laddr.port == port]
         last_shown = max(frame_key(frame) for frame in frames)
         wait_for(lambda: latest[0] > last_shown, "a state after the frames' at the test's subscriber")  # it has theirs
     finally:
-        os.killpg(launcher.pid, signal.SIGINT)
-        launcher.wait(timeout=60)
         stop.set()
         spinner.join()
         probe.close()
+        if launcher.poll() is None:
+            os.killpg(launcher.pid, signal.SIGINT)
+        try:
+            launcher.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            os.killpg(launcher.pid, signal.SIGKILL)
+            launcher.wait()
     assert subprotocol in SUBPROTOCOLS
     assert {c.ip for c in listening} == {"127.0.0.1"}, f"the server listens on {listening}"
     assert channels[graph.FIELD_STATE]["encoding"] == "cdr" and channels[graph.FIELD_STATE]["schemaEncoding"] == "ros2msg"

@@ -35,6 +35,7 @@ import resource
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from cbharl_msgs.msg import FieldState, TrialResult
@@ -59,9 +60,12 @@ ENDLESS = "100000"  # trials: more than any test waits for; the test stops the r
 TRIALS = 12  # whole trials the subscriber sees in the launcher's recorded run
 
 
-def launcher_argv(out: pathlib.Path, *options: str) -> list[str]:
-    return [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--seed", "3",
-            "--compose", "--executor", "events", "--no-progress", "--quiet", "--out", str(out), *options]  # fmt: skip
+def start_launcher(tmp: pathlib.Path, *options: str) -> subprocess.Popen:
+    """A CB-HAQL lockstep run of every node in one process, output in ``tmp/out``, what it says in ``tmp/launcher.log``."""
+    argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--seed", "3",
+            "--compose", "--executor", "events", "--no-progress", "--quiet", "--out", str(tmp / "out"), *options]  # fmt: skip
+    with (tmp / "launcher.log").open("w") as log:
+        return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
 
 
 class Subscriber:
@@ -179,13 +183,11 @@ def launcher_recording(tmp_path_factory):
     fixed length can end, on an idle machine, before the subscriber has matched and received anything.)"""
     tmp = tmp_path_factory.mktemp("recording")
     subscriber = Subscriber()
-    log = open(tmp / "launcher.log", "w")  # noqa: SIM115
-    proc = subprocess.Popen(launcher_argv(tmp / "out", "--trials", ENDLESS, "--record", str(tmp / "run.mcap")),
-                            stdout=log, stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+    proc = start_launcher(tmp, "--trials", ENDLESS, "--record", str(tmp / "run.mcap"))
     try:
         subscriber.probe.spin_until(lambda: subscriber.whole_trials() >= TRIALS or proc.poll() is not None, TIMEOUT,
                                     f"{TRIALS} whole trials at the test's subscriber")  # fmt: skip
-        assert proc.poll() is None, "the launcher ended before the subscriber saw the trials"
+        assert proc.poll() is None, f"the launcher ended before the subscriber saw the trials: {(tmp / 'launcher.log').read_text()}"
         assert subscriber.probe.call(Trigger, "/simulator/pause", Trigger.Request(), resend_every=2.0).success
         subscriber.spin_until_quiet()
         stop(proc)
@@ -194,7 +196,6 @@ def launcher_recording(tmp_path_factory):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-        log.close()
         subscriber.probe.close()
     assert proc.returncode == 130, (tmp / "launcher.log").read_text()  # interrupted, everything written
     return tmp / "run.mcap", subscriber, tmp / "out"
@@ -256,20 +257,20 @@ def test_a_killed_recorder_leaves_a_file_that_reads_whole(tmp_path):
     path = tmp_path / "killed.mcap"
     recorder = subprocess.Popen(recorder_argv(path, "chunk_size:=4096"), stdout=subprocess.DEVNULL, stderr=subprocess.STDOUT,
                                 start_new_session=True)  # fmt: skip
-    launcher = subprocess.Popen(launcher_argv(tmp_path / "out", "--trials", ENDLESS), stdout=subprocess.DEVNULL,
-                                stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+    launcher = start_launcher(tmp_path, "--trials", ENDLESS)
     states = subscriber.received[graph.FIELD_STATE]
     try:
         subscriber.probe.spin_until(lambda: (len(states) >= 200 and path.exists() and path.stat().st_size >= 40 * 4096)
                                     or launcher.poll() is not None or recorder.poll() is not None,
                                     TIMEOUT, "200 states at the subscriber, 40 chunks in the recording")  # fmt: skip
-        assert launcher.poll() is None and recorder.poll() is None, "the run or the recorder ended before the kill"
+        assert recorder.poll() is None, "the recorder ended before the kill"
+        assert launcher.poll() is None, f"the run ended before the kill: {(tmp_path / 'launcher.log').read_text()}"
         os.killpg(recorder.pid, signal.SIGKILL)
         recorder.wait()
         at_kill = len(states)
         subscriber.probe.spin_until(lambda: len(states) >= at_kill + 100 or launcher.poll() is not None, TIMEOUT,
                                     "100 states after the kill")  # fmt: skip
-        assert launcher.poll() is None, "the run ended"
+        assert launcher.poll() is None, f"the run ended: {(tmp_path / 'launcher.log').read_text()}"
     finally:
         if recorder.poll() is None:
             os.killpg(recorder.pid, signal.SIGKILL)
@@ -297,17 +298,22 @@ def limit_file_size(limit: int):
 
 def test_a_recorder_whose_writes_fail_stops_with_one_line_and_keeps_its_chunks(tmp_path):
     path = tmp_path / "full.mcap"
-    recorder = subprocess.Popen(recorder_argv(path, "chunk_size:=4096"), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, start_new_session=True, preexec_fn=limit_file_size(150_000))  # fmt: skip
-    launcher = subprocess.Popen(launcher_argv(tmp_path / "out", "--trials", ENDLESS), stdout=subprocess.DEVNULL,
-                                stderr=subprocess.STDOUT, start_new_session=True)  # fmt: skip
+    with (tmp_path / "recorder.log").open("w") as log:
+        recorder = subprocess.Popen(recorder_argv(path, "chunk_size:=4096"), stdout=subprocess.DEVNULL, stderr=log,
+                                    start_new_session=True, preexec_fn=limit_file_size(150_000))  # fmt: skip
+    launcher = start_launcher(tmp_path, "--trials", ENDLESS)
     try:
-        _, err = recorder.communicate(timeout=TIMEOUT)  # it stops once its file reaches the limit
+        deadline = time.monotonic() + TIMEOUT
+        while recorder.poll() is None:  # it stops once its file reaches the limit
+            assert launcher.poll() is None, f"the run ended first: {(tmp_path / 'launcher.log').read_text()}"
+            assert time.monotonic() < deadline, f"the recorder did not stop within {TIMEOUT:g} s"
+            time.sleep(0.2)
     finally:
         if recorder.poll() is None:
             os.killpg(recorder.pid, signal.SIGKILL)
             recorder.wait()
         stop(launcher)
+    err = (tmp_path / "recorder.log").read_text()
     lines = [line for line in err.splitlines() if line.startswith("recorder:")]
     assert recorder.returncode == 2, err
     assert len(lines) == 1 and "cannot write it (File too large)" in lines[0] and str(path) in lines[0], err
