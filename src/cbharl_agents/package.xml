@@ -9,7 +9,6 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-
   <exec_depend>cbharl_framework</exec_depend>
   <exec_depend>cbharl_msgs</exec_depend>
   <exec_depend>cbharl_sim</exec_depend>
