@@ -214,6 +214,13 @@ BAD_FILES = {
     "zero_scope_radius": (edit("goalie: [0.30, 0.40]", "goalie: [0.30, 0]"), ["field scope.goalie[1]:", "must be > 0", "got 0"]),
     "negative_scope_radius": (edit("ball: [0.40, 0.30]", "ball: [-0.40, 0.30]"), ["field scope.ball[0]:", "must be > 0"]),
     "tiny_scope_radius": (edit("ball: [0.40, 0.30]", "ball: [1.0e-200, 0.30]"), ["field scope.ball[0]:", "must be >= 0.01 m", "1e-200"]),
+    # Issue 22: a case of huge radii applied everywhere; YAML 1.2 reads 1e308 as a number (1.1: a string).
+    "huge_scope_radius": (edit("ball: [0.40, 0.30]", "ball: [0.40, 1.0e+308]"), ["field scope.ball[1]:", "<= 6 m", "1e+308"]),
+    "huge_scope_radius_without_point": (edit("goalie: [0.30, 0.40]", "goalie: [1e308, 0.40]"),
+                                        ["field scope.goalie[0]:", "<= 6 m (the carpet's length), got 1e+308"]),
+    # YAML 1.1 read 1:20 as 80 (base 60) and said the position was off the carpet; 1.2 reads a string.
+    "sexagesimal": (edit("b: [0.15, 0.10]", "b: [1:20, 0.10]"), ["field roles.b[0]:", "expected a number, got '1:20'"]),
+    "nested_too_deeply": ("cases:\n- " + "[" * 100 + "]" * 100 + "\n", ["line 2, column 65:", "too large", "nested more than 64"]),
     "alias": (edit("    ball_path: [[0.20, 1.25], [0.68, 1.38]]", "    ball_path: [&p [0.20, 1.25], [0.68, 1.38], *p]"),
               ["line 9, column 48", "alias *p is not allowed"]),
     "duplicate_id": (GOOD + SECOND.replace("wing_second", "wing_left"), ["case 'wing_left'", "field id:", "duplicate id", "line 2"]),

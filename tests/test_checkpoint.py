@@ -155,6 +155,13 @@ BAD_PAYLOADS = {
                              "meta.extra.answered is '[1]', expected [trial, step]"),
     "extra_answered_action_out_of_range": (set_meta("extra", {"trial": 2, "ended": False, "answered": [2, 10], "answered_action": 999}),
                                            "meta.extra.answered_action is '999', expected an action"),
+    # Issue 22: a table stored in another dtype (float16: loaded rounded), a trial counter no table's updates
+    # account for, a Q value no return reaches (the bound is the config's: 100 / (1 - gamma)).
+    "float16_table": (lambda arrays: arrays.__setitem__("q", arrays["q"].astype(np.float16)), "entry q has dtype float16, expected float64"),
+    "int32_updates": (lambda arrays: arrays.__setitem__("updates", arrays["updates"].astype(np.int32)), "entry updates has dtype int32"),
+    "counter_far_above_updates": (set_meta("trials", 5000), "meta.trials is 5000, but a table holds only"),
+    "q_beyond_any_return": (lambda arrays: arrays["q"].__setitem__((0, 3, 2), 1e308),
+                            f"entry q holds 1e+308, expected |Q| <= {100 / (1 - LearnerConfig().gamma):g} (the largest reward 100"),
 }  # fmt: skip
 
 

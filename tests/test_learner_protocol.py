@@ -336,3 +336,19 @@ def test_the_diagnostics_window_starts_again_when_taken():
     p.on_state(state(0, 0))
     w = p.take_window()
     assert w.decisions == 1 and p.window.decisions == 0
+
+
+def test_a_trial_cut_short_by_a_reset_drops_its_decision_knowingly_and_is_reported():
+    """Issue 22: the simulator's terminal state without an outcome (a reset): no "the simulator restarted?" warning,
+    no update, the trial's statistics handed on (its row in trials.csv), and the next trial goes on."""
+    p, agent, port, clock = make(needs_cases=False)
+    p.on_state(state(5, 0))
+    assert port.commands
+    cut = state(5, 7, deciding=False, done=True)
+    cut.outcome, cut.trial_return = 0, 0.0
+    p.on_state(cut)
+    p.on_state(state(6, 0))
+    assert port.warnings == [] and agent.ends == [] and agent.abandoned == 1 and agent.trials == 0
+    assert [trial for trial, _ in port.ended] == [5] and port.ended[0][1].outcome == 0
+    assert any("trial 5 was cut short by a reset of the simulator (~/reset_trial) at step 7" in line for line in port.infos), port.infos
+    assert port.commands[-1][:2] == (6, 0)

@@ -376,8 +376,8 @@ def test_a_bad_start_up_input_stops_a_node_with_one_line(tmp_path):
          f"simulator: --params-file {malformed}: not valid YAML at line 2, column 1"),
         ([*simulator_argv(), "--params-file", str(tmp_path)], f"simulator: --params-file {tmp_path}: is a directory"),
         # Probe of issue 12, round 3: YAML that parses into nothing usable, or into no mapping of nodes.
-        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: not valid YAML: nested too deeply"),
-        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not valid YAML: Exceeds the limit"),
+        ([*simulator_argv(), "--params-file", str(deep)], f"simulator: --params-file {deep}: too large at line 3, column "),
+        ([*simulator_argv(), "--params-file", str(long_int)], f"simulator: --params-file {long_int}: not valid YAML at line 3, column 14: Exceeds the limit"),
         ([*simulator_argv(), "--params-file", str(scalar)],
          f"simulator: --params-file {scalar}: the top level must be a mapping of node names to their ros__parameters, got a int"),
         ([*simulator_argv(), "--params-file", str(sequence)],
@@ -536,6 +536,8 @@ def test_a_full_disk_is_said_in_one_line_each_and_run_json_says_what_was_lost(la
     failure = run.lines[-1].rstrip("\n")
     assert re.match(r"cbharl-launch: learner_attacker\d's final checkpoint is not saved: .*; its log ends with: .*cannot save "
                     r"checkpoint .*attacker\d.ckpt after 10 trials \(No space left on device\); the last whole one stays", failure), run.output  # fmt: skip
+    # Issue 22: the full disk costs both learners their final checkpoints, and the line named only the first.
+    assert all(f"learner_attacker{r}'s final checkpoint is not saved" in failure for r in (1, 2)), failure
     logs = "".join(log.read_text() for log in (out / "logs").glob("*.log"))
     assert "Traceback" not in logs and "Traceback" not in run.output
     report = json.loads((out / "run.json").read_text())

@@ -107,6 +107,7 @@ def test_realtime_rate_clock_bad_commands_silent_robots_and_late_ticks(spawn, pr
 def test_reset_pause_resume_and_parameters(spawn, probe):
     sim = spawn(*simulator_argv("mode:=realtime", "rate_hz:=50.0", "markers_hz:=0.0"))
     states = probe.record(FieldState, graph.FIELD_STATE, graph.FIELD_STATE_QOS)
+    results = probe.record(TrialResult, graph.TRIAL_RESULT, graph.TRIAL_RESULT_QOS)
     probe.spin_until(lambda: len(states) >= 3, 60, "the first field states")
     trial = states[-1][1].trial
     answer = probe.call(ResetTrial, "/simulator/reset_trial", ResetTrial.Request(use_seed=True, seed=42), timeout=60)
@@ -114,6 +115,12 @@ def test_reset_pause_resume_and_parameters(spawn, probe):
     probe.spin_until(lambda: states[-1][1].trial == trial + 1, 60, "the new trial")
     first = next(m for _, m in states if m.trial == trial + 1)
     assert first.step == 0 and all(r.must_decide for r in first.robots[:2])
+    # Issue 22: the trial the reset cut short ends as any trial does, without an outcome: its terminal state, its result.
+    ends = [m for _, m in states if m.trial == trial and m.done]
+    assert len(ends) == 1 and ends[0].outcome == FieldState.OUTCOME_NONE and ends[0].step > 0, ends
+    probe.spin_until(lambda: any(m.trial == trial for _, m in results), 60, "the cut-short trial's result")
+    cut = next(m for _, m in results if m.trial == trial)
+    assert cut.outcome == FieldState.OUTCOME_NONE and cut.steps == ends[0].step
     # The same seed gives the same start again.
     probe.call(ResetTrial, "/simulator/reset_trial", ResetTrial.Request(use_seed=True, seed=42), timeout=60)
     probe.spin_until(lambda: states[-1][1].trial == trial + 2, 60, "the second new trial")

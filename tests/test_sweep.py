@@ -141,7 +141,7 @@ def test_a_sweep_on_a_loopback_cluster_equals_the_in_process_experiment_and_resu
         ("grid: {experiment.wrong_case_file: [wrong, nope.yaml]}\n", "sweep.yaml: grid: experiment.wrong_case_file[1] = 'nope.yaml': cannot load case file"),
         ("experiment: {sessions: 1}\ngrid: {learner.xi: [1.0]}\n", "sweep.yaml: sessions = 1 is not allowed: expected an integer >= 2"),
         ("grid: {learner.xi: [1.0]}\nheatmap: cbr\n", "sweep.yaml: heatmap = 'cbr' is not allowed: expected one of the algorithms run"),
-        ("grid: [learner.xi\n", "sweep.yaml: not valid YAML at line 2, column 1: expected ',' or ']', but got '<stream end>'"),
+        ("grid: [learner.xi\n", "sweep.yaml: not valid YAML at line 2, column 1: did not find expected ',' or ']'"),
         ("experiment: &e {preset: small}\ngrid: {learner.xi: [1.0]}\nname: *e\n", "sweep.yaml: not valid YAML at line 3, column 7: alias *e is not allowed"),
         ("experiment: [3]\ngrid: {learner.xi: [1.0]}\n", "sweep.yaml: experiment = [3] is not allowed: expected a mapping"),
     ],

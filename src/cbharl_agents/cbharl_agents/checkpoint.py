@@ -46,7 +46,7 @@ from cbharl_agents.learner import LearnerConfig, RobotLearner
 from cbharl_sim.files import atomic_write, git_commit
 from cbharl_sim.inputs import InputFileError, read_input
 from cbharl_sim.settings import SettingError, build
-from cbharl_sim.vocabulary import N_ACTIONS
+from cbharl_sim.vocabulary import N_ACTIONS, OUTCOME_REWARD
 
 FORMAT = "cbharl-checkpoint"
 VERSION = 3  # 2: the kept heuristic values and the update counts; 3: return_at_decision for the reward summed
@@ -161,6 +161,9 @@ _ARRAYS = (
     ("return_at_decision", False, "finite"),
     ("last_td", False, "finite"),
 )
+#: Trials a table may count without an update: each trial ends with one (both attackers decide at its start),
+#: but for a trial a learner was restarted in, whose decision its checkpoint did not hold; far more than a run restarts.
+TRIALS_WITHOUT_UPDATE = 1000
 _META = {"algorithm": str, "seed": int, "session": int, "robot": int, "config": dict, "trials": int, "generators": list,
          "extra": dict}  # fmt: skip
 
@@ -214,9 +217,9 @@ def _check_payload(arrays: dict, meta: Any) -> LearnerConfig:
     for name, integer, _ in _ARRAYS:
         if name not in arrays:
             raise ValueError(f"entry {name} is missing")
-        kind = np.integer if integer else np.floating
-        if not np.issubdtype(arrays[name].dtype, kind):
-            raise ValueError(f"entry {name} has dtype {arrays[name].dtype}, expected {'integers' if integer else 'floats'}")
+        # The dtype the learner writes, exactly: a float16 table would be loaded rounded, an int8 count wrapped.
+        if arrays[name].dtype != (np.int64 if integer else np.float64):
+            raise ValueError(f"entry {name} has dtype {arrays[name].dtype}, expected {'int64' if integer else 'float64'}")
     q, draws = arrays["q"], arrays["draws"]
     if q.ndim != 3 or 0 in q.shape:
         raise ValueError(f"entry q has shape {q.shape}, expected (tables, states, actions)")
@@ -238,6 +241,16 @@ def _check_payload(arrays: dict, meta: Any) -> LearnerConfig:
             bad |= (values < limits[0]) | (values > limits[1])
         if bad.any():
             raise ValueError(f"entry {name} holds {values[bad].flat[0].item()!r}, expected values {allowed}")
+    # |Q| can be no larger than the largest reward's discounted sum over an endless trial.
+    largest = max(abs(r) for r in OUTCOME_REWARD.values()) / (1.0 - config.gamma) if config.gamma < 1 else np.inf
+    beyond = np.abs(q) > largest * (1 + 1e-9)
+    if beyond.any():
+        raise ValueError(f"entry q holds {q[beyond].flat[0].item()!r}, expected |Q| <= {largest:g} (the largest reward "
+                         f"{max(abs(r) for r in OUTCOME_REWARD.values()):g} / (1 - gamma {config.gamma:g}))")  # fmt: skip
+    updated = arrays["updates"].sum(axis=(1, 2))
+    if (meta["trials"] > updated + TRIALS_WITHOUT_UPDATE).any():
+        raise ValueError(f"meta.trials is {meta['trials']}, but a table holds only {int(updated.min())} updates: every "
+                         f"trial ends with one (but those a learner was restarted in, at most {TRIALS_WITHOUT_UPDATE})")  # fmt: skip
     for i, state in enumerate(meta["generators"]):
         try:
             np.random.PCG64().state = state

@@ -11,7 +11,9 @@ The protocol, for one attacker (``agent``, a :class:`~cbharl_agents.agent.RobotA
 * **states** (:meth:`LearnerProtocol.on_state`): the robot decides once per (trial,
   decision step), in the first state that shows the decision; re-published states are
   ignored. A trial's terminal state (``done``) makes the terminal update exactly once per
-  trial and hands its statistics to :meth:`Port.trial_ended`. A new trial counter is a new
+  trial and hands its statistics to :meth:`Port.trial_ended`; one without an outcome (a reset cut the
+  trial short) drops the trial's last decision without an update, says so, and hands its statistics on
+  too (the trial is not learned). A new trial counter is a new
   trial; a state of another trial while a decision is pending (its end never seen: the
   simulator restarted, the counter went back or moved on) drops that decision without an
   update, with a warning; a counter that goes back between trials is warned about too. A
@@ -45,7 +47,7 @@ from typing import Callable, Protocol
 
 from cbharl_agents.agent import LearnerNodeSettings, RobotAgent, TrialStats
 from cbharl_cbr.tracker import NO_SUGGESTION
-from cbharl_sim.vocabulary import ACTION_NONE
+from cbharl_sim.vocabulary import ACTION_NONE, Outcome
 
 WARNING_THROTTLE = 5.0  # [s] between two warnings of one kind about the suggestions
 SUGGESTIONS_KEPT = 8  # suggestions that came before their state, kept until it comes
@@ -144,7 +146,9 @@ class LearnerProtocol:
         if trial != self.trial:
             self._new_trial(trial)
         if msg.done:
-            if not self.ended:
+            if not self.ended and int(msg.outcome) == Outcome.NONE:
+                self._end_cut_short(msg)
+            elif not self.ended:
                 obs = self.port.observe(msg)
                 if obs is not None:
                     self._end_trial(msg, obs)
@@ -258,6 +262,18 @@ class LearnerProtocol:
             del self._early[decision]
         self.trial = trial
         self.ended = False
+
+    def _end_cut_short(self, msg) -> None:
+        """A terminal state without an outcome: a reset (``/simulator/reset_trial``) cut the trial short. No outcome
+        of play to learn from: its last decision is dropped without an update, and the trial is not learned."""
+        self._drop_question()
+        self.ended = True
+        stats = self.agent.stats
+        stats.trial_return = float(msg.trial_return)
+        self.agent.abandon_trial()
+        self.port.info(f"trial {self.trial} was cut short by a reset of the simulator (~/reset_trial) at step {int(msg.step)}: "
+                       "its last decision is dropped without an update")  # fmt: skip
+        self.port.trial_ended(msg, stats)
 
     def _end_trial(self, msg, obs) -> None:
         self._drop_question()

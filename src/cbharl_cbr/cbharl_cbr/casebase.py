@@ -50,11 +50,10 @@ import re
 from typing import Any, Callable, Iterable
 
 import numpy as np
-import yaml
 
 from cbharl_cbr.cases import OPPONENTS, ROLE_NAMES, CaseBase
 from cbharl_sim.config import FIELD
-from cbharl_sim.inputs import InputFileError, YamlLoader, read_input
+from cbharl_sim.inputs import YAML_1_2, InputFileError, LinedDict, LinedList, YamlError, read_yaml
 from cbharl_sim.vocabulary import MIRRORED_ACTION, Action
 
 PACKAGE = "cbharl_cbr"
@@ -72,6 +71,9 @@ _WAYPOINT_TOLERANCE = 1e-6  # [m]: "the first waypoint is the ball"
 #: The smallest scope radius: a centimetre is already far below the robots' noise, and
 #: retrieval divides by the radius squared (a radius of 1e-200 m would overflow to inf).
 MIN_SCOPE_RADIUS = 0.01  # [m]
+#: The largest: the carpet's length. A case of larger radii would apply wherever its robots stand (1e308 loaded
+#: silently), which no hand-written case means.
+MAX_SCOPE_RADIUS = 2 * max(CARPET)  # [m]
 _SHOW_WIDTH = 60  # characters of a value quoted in an error message
 #: The most mistakes one load reports: a file of 64 MiB could otherwise hold millions, each a line of message.
 MAX_ERRORS = 50
@@ -113,60 +115,6 @@ def default_case_file(name: str = CASE_FILE_NAME) -> pathlib.Path:
                 return share
             looked.append(str(share))
     raise FileNotFoundError(f"the case file {name} was not found; looked in: {'; '.join(looked)}")
-
-
-# ------------------------------------------------------------------- reading
-class _Map(dict):
-    """A YAML mapping that remembers the line of each key."""
-
-    line = 0
-
-    def __init__(self) -> None:
-        super().__init__()
-        self.lines: dict = {}
-
-
-class _Seq(list):
-    """A YAML sequence that remembers the line of each item."""
-
-    line = 0
-
-    def __init__(self, items: list, lines: list[int]) -> None:
-        super().__init__(items)
-        self.lines = lines
-
-
-class _Loader(YamlLoader):
-    """Safe YAML without aliases, with line numbers kept, and duplicate keys refused (plain YAML keeps the last one)."""
-
-
-def _construct_map(loader: _Loader, node: yaml.MappingNode) -> _Map:
-    loader.flatten_mapping(node)
-    result = _Map()
-    result.line = node.start_mark.line + 1
-    for key_node, value_node in node.value:
-        key = loader.construct_object(key_node, deep=True)
-        try:
-            duplicate = key in result
-        except TypeError:
-            raise yaml.constructor.ConstructorError(None, None, f"unusable key {key!r}", key_node.start_mark) from None
-        if duplicate:
-            raise yaml.constructor.ConstructorError(
-                "while reading a mapping", node.start_mark, f"key {key!r} is given twice", key_node.start_mark
-            )
-        result[key] = loader.construct_object(value_node, deep=True)
-        result.lines[key] = key_node.start_mark.line + 1
-    return result
-
-
-def _construct_seq(loader: _Loader, node: yaml.SequenceNode) -> _Seq:
-    seq = _Seq([loader.construct_object(n, deep=True) for n in node.value], [n.start_mark.line + 1 for n in node.value])
-    seq.line = node.start_mark.line + 1
-    return seq
-
-
-_Loader.add_constructor("tag:yaml.org,2002:map", _construct_map)
-_Loader.add_constructor("tag:yaml.org,2002:seq", _construct_seq)
 
 
 # ------------------------------------------------------------------ checking
@@ -270,8 +218,9 @@ def _radii(value: Any) -> tuple[float, float]:
     for i, r in enumerate(radii):
         if r <= 0:
             raise _Bad(f"a scope radius must be > 0, got {r:g}", f"[{i}]")
-        if r < MIN_SCOPE_RADIUS:
-            raise _Bad(f"a scope radius must be >= {MIN_SCOPE_RADIUS:g} m, got {r:g}", f"[{i}]")
+        if not MIN_SCOPE_RADIUS <= r <= MAX_SCOPE_RADIUS:
+            raise _Bad(f"a scope radius must be >= {MIN_SCOPE_RADIUS:g} m and <= {MAX_SCOPE_RADIUS:g} m (the carpet's "
+                       f"length), got {r:g}", f"[{i}]")  # fmt: skip
     return radii
 
 
@@ -343,9 +292,9 @@ def _line_of(doc: Any, field: str) -> int:
     """The line of ``field`` (``a.b[2]``) inside ``doc``, as deep as it can be followed."""
     line = getattr(doc, "line", 0)
     for part in re.findall(r"[^.\[\]]+|\[\d+\]", field):
-        if isinstance(doc, _Map) and part in doc:
+        if isinstance(doc, LinedDict) and part in doc:
             line, doc = doc.lines[part], doc[part]
-        elif isinstance(doc, _Seq) and part.startswith("[") and int(part[1:-1]) < len(doc):
+        elif isinstance(doc, LinedList) and part.startswith("[") and int(part[1:-1]) < len(doc):
             line, doc = doc.lines[int(part[1:-1])], doc[int(part[1:-1])]
         else:
             break
@@ -405,21 +354,21 @@ def _check_case(raw: Any, report: Callable[[str, str], None]) -> dict | None:
     return case
 
 
-def _parse(text: str, name: str) -> list[dict]:
+def _read(path: str | os.PathLike) -> Any:
+    """The YAML document of the case file ``path`` (YAML 1.2: ``1e308`` is a number, ``1:20`` a string), lines kept."""
     try:
-        doc = yaml.load(text, Loader=_Loader)  # noqa: S506 (a SafeLoader subclass)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        where = f" line {mark.line + 1}, column {mark.column + 1}:" if mark else ""
-        what = "invalid YAML" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML does not parse"
-        context = f" ({exc.context} from line {exc.context_mark.line + 1})" if exc.context and exc.context_mark else ""
-        raise CaseFileError([f"{name}:{where} {what}: {exc.problem or exc.context}{context}"]) from None
-    except yaml.YAMLError as exc:
-        raise CaseFileError([f"{name}: YAML does not parse: {' '.join(str(exc).split())}"]) from None
-    except RecursionError:
-        raise CaseFileError([f"{name}: YAML does not parse: nested too deeply"]) from None
-    except ValueError as exc:  # a value PyYAML cannot make, e.g. an integer of more than 4300 digits
-        raise CaseFileError([f"{name}: YAML does not parse: {' '.join(str(exc).split())[:200]}"]) from None
+        return read_yaml(path, schema=YAML_1_2, lines=True)
+    except YamlError as err:
+        name = os.fspath(path)
+        where = f" line {err.line}, column {err.column}:" if err.line else ""
+        what = {"content": "invalid YAML", "bound": "too large"}.get(err.kind, "YAML does not parse")
+        context = f" ({err.context} from line {err.context_line})" if err.context and err.context_line else ""
+        raise CaseFileError([f"{name}:{where} {what}: {err.problem}{context}"]) from None
+    except InputFileError as err:
+        raise CaseFileError([str(err)]) from None
+
+
+def _parse(doc: Any, name: str) -> list[dict]:
     if not isinstance(doc, dict) or "cases" not in doc:
         raise CaseFileError([f"{name}: the top level must be a mapping with a 'cases' list, got {_show(doc)}"])
     if not isinstance(doc["cases"], list):
@@ -490,15 +439,7 @@ def _build(cases: list[dict]) -> CaseBase:
 
 def load_case_file(path: str | os.PathLike) -> CaseBase:
     """The cases of one file, as written (no symmetric images); raises :class:`CaseFileError` on any mistake."""
-    try:
-        data = read_input(path)
-    except InputFileError as err:
-        raise CaseFileError([str(err)]) from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise CaseFileError([f"{path}: not UTF-8 text (byte {err.start})"]) from None
-    return _build(_parse(text, str(path)))
+    return _build(_parse(_read(path), str(path)))
 
 
 # ---------------------------------------------------------------- symmetries

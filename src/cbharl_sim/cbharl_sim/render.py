@@ -27,7 +27,6 @@ import sys
 from typing import Any, BinaryIO, Callable, Mapping, Sequence
 
 import numpy as np
-import yaml
 from matplotlib import patheffects
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -36,7 +35,7 @@ from matplotlib.patches import Circle, Rectangle
 from PIL import Image
 
 from cbharl_sim.files import atomic_write
-from cbharl_sim.inputs import InputFileError, YamlLoader, read_input
+from cbharl_sim.inputs import InputFileError, read_yaml
 from cbharl_sim.config import FIELD, SimConfig
 from cbharl_sim.scripted import scripted_actions
 from cbharl_sim.soccer import SoccerBatch
@@ -177,16 +176,9 @@ def load_state(path: str, config: SimConfig | None = None) -> FieldSnapshot:
     :class:`StateError` naming the file and what is wrong with it.
     """
     try:
-        data = next(yaml.load_all(read_input(path).decode("utf-8"), Loader=YamlLoader), None)  # noqa: S506 (safe)
+        data = read_yaml(path, first_document=True)
     except InputFileError as error:
         raise StateError(str(error)) from None
-    except UnicodeDecodeError:
-        raise StateError(f"{path}: not UTF-8 text, expected a FieldState message as YAML") from None
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(error, "problem", None) or str(error)
-        raise StateError(f"{path}: not valid YAML{at}: {problem}") from None
     if data is None:
         raise StateError(f"{path}: empty, expected a FieldState message as YAML")
     try:

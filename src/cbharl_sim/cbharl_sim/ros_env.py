@@ -5,6 +5,11 @@ Two parts:
 * :func:`apply_defaults` keeps DDS on this machine unless the user chose otherwise
   (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``). Every entry point calls it before
   ``rclpy.init()``; rcl reads the variable when the context is created.
+* :func:`check_environment` refuses, in one line, an environment rcl or Fast DDS would stop on with a
+  traceback or a coloured port error: a ``ROS_DOMAIN_ID`` that is not an integer 0 to
+  :data:`MAX_DOMAIN_ID`, and a log folder (``ROS_LOG_DIR``, else ``ROS_HOME/log``, else
+  ``~/.ros/log``) that cannot be written, e.g. under a read-only ``HOME``. The launcher and every
+  node call it before ``rclpy.init()``.
 * :func:`workspace_environ` returns the environment for a child process that must
   import rclpy and ``cbharl_msgs`` and find the workspace's ``share/``: the defaults
   plus what ``ros2_ws/install/local_setup.bash`` would set, computed by evaluating
@@ -31,6 +36,7 @@ import graphlib
 import os
 import pathlib
 import sys
+import tempfile
 from typing import Mapping, MutableMapping
 
 #: Defaults applied unless the variable is already set (to any value).
@@ -40,6 +46,55 @@ DEFAULTS = {
     # Fast DDS otherwise discovers peers by multicast on every interface.
     "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
 }
+
+
+#: The largest ROS_DOMAIN_ID Fast DDS can open ports for on Linux (7400 + 250 * domain + offsets < 65536).
+MAX_DOMAIN_ID = 232
+
+
+class EnvironmentProblem(ValueError):
+    """An environment the ROS processes cannot start in; the message (one line) names the variable, its value and what is allowed."""
+
+
+def log_folder(environ: Mapping[str, str]) -> pathlib.Path:
+    """The folder rcl's logging writes to: ``ROS_LOG_DIR``, else ``ROS_HOME/log``, else ``~/.ros/log`` (as rcl_logging)."""
+    if environ.get("ROS_LOG_DIR"):
+        return pathlib.Path(os.path.expanduser(environ["ROS_LOG_DIR"]))
+    if environ.get("ROS_HOME"):
+        return pathlib.Path(os.path.expanduser(environ["ROS_HOME"])) / "log"
+    return pathlib.Path(environ.get("HOME") or os.path.expanduser("~")) / ".ros" / "log"
+
+
+def check_environment(environ: Mapping[str, str]) -> None:
+    """Raise :class:`EnvironmentProblem` for a ``ROS_DOMAIN_ID`` or a log folder that rcl would fail on.
+
+    The log folder is made if it is missing (rcl would make it) and tried with :func:`unwritable`.
+    """
+    domain = environ.get("ROS_DOMAIN_ID", "")
+    if domain.strip() and not (domain.strip().isdecimal() and int(domain) <= MAX_DOMAIN_ID):
+        shown = repr(domain[:20] + ("..." if len(domain) > 20 else ""))
+        raise EnvironmentProblem(f"ROS_DOMAIN_ID = {shown} is not allowed: expected an integer 0 to {MAX_DOMAIN_ID}, or unset")
+    folder = log_folder(environ)
+    source = "ROS_LOG_DIR" if environ.get("ROS_LOG_DIR") else "ROS_HOME" if environ.get("ROS_HOME") else "HOME"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        problem = f"{folder} cannot be made ({err.strerror or err})"
+    else:
+        problem = unwritable(folder)
+    if problem:
+        raise EnvironmentProblem(f"ROS's log folder (from {source}): {problem}; set ROS_LOG_DIR (or ROS_HOME) to a "
+                                 "folder that can be written")  # fmt: skip
+
+
+def unwritable(folder: str | os.PathLike) -> str:
+    """"" if a file can be made in ``folder``, else one phrase saying what stops it. Tried, not read from the
+    permissions: root writes through them, and a read-only mount refuses root too."""
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            return ""
+    except OSError as err:
+        return f"{folder} cannot be written ({err.strerror or err})"
 
 
 class WorkspaceError(RuntimeError):

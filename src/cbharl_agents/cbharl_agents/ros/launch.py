@@ -95,6 +95,9 @@ DISCOVERY_QUIET = 0.5  # [s] ... and then until no new one has been seen for thi
 DISCOVERY_WAIT_MAX = 6.0  # [s] ... but at most this long
 NAMES_CHECK_PERIOD = 0.25  # [s] until the first trial: another graph's nodes are looked for this often
 PARAMETERS_TIMEOUT = 10.0  # [s] for the nodes to tell their parameters, before the first trial
+REQUEST_TIMEOUT = 10.0  # [s] for the simulator to answer a pause or resume request: else the run fails
+# [s] --stall-time's default: 10 heartbeats (/diagnostics, every second) of a node missed, on a busy machine too.
+STALL_TIME = 10.0
 NODE_SETTINGS = {  # node -> the settings dataclasses it declares as parameters
     "simulator": (SimulatorSettings, SimConfig),
     "retrieval": (RetrievalNodeSettings, RetrievalConfig),
@@ -163,6 +166,10 @@ class LaunchSettings:
     sim_params: tuple[str, ...] = setting((), "Extra params file for the simulator, after the launcher's (repeatable)")
     learner_params: tuple[str, ...] = setting((), "Extra params file for the learners, after the launcher's (repeatable)")
     retrieval_params: tuple[str, ...] = setting((), "Extra params file for the retrieval service, after the launcher's (repeatable)")
+    stall_time: float = setting(STALL_TIME, (
+        "Seconds without progress (no tick, no trial ended) while not paused after which the graph is stalled: the "
+        "launcher names the node that went quiet and, with --respawn, restarts it, else stops the run (exit 1)"),
+        low=2.0, high=3600.0)  # fmt: skip
     no_progress: bool = setting(False, "No live progress line")
     quiet: bool = setting(False, "No progress line, no messages but errors, no table")
 
@@ -290,6 +297,9 @@ def outcome_table(outcomes: list[int], window: int = WINDOW) -> str:
     return "\n".join(lines)
 
 
+#: The note of a trial a reset cut short (its outcome: ``reset``); its learners learned nothing from it.
+CUT_SHORT_NOTE = ("cut short by a reset (/simulator/reset_trial) after {steps} steps: no outcome; "
+                  "the learners dropped its last decisions without an update")
 CSV_FIELDS = ["trial", "outcome", "steps", "duration", "wall_time"] + [
     f"{what}_{ROBOT_NAMES[r]}"
     for what in ("return", "decisions", "mean_abs_td", "heuristic_decisions", "suggestions_followed", "cases_found",
@@ -341,6 +351,83 @@ def learning_curve_png(outcomes: list[int], title: str) -> bytes:
     return buffer.getvalue()
 
 
+# ------------------------------------------------------------------ a stalled graph (pure)
+@dataclasses.dataclass
+class Stall:
+    """A stalled graph: the node to blame (a launcher child's name) and the report (one line)."""
+
+    node: str
+    report: str
+
+
+class StallWatch:
+    """Whether a playing graph progresses, from what the launcher hears; :meth:`verdict` names the node to blame.
+
+    Progress is a tick of the simulator (its ``ticks`` on ``/diagnostics``) or a trial result.
+    A node that publishes ``/diagnostics`` (the simulator and the learners, every second) is heard
+    while its process runs its callbacks: a stopped or hung one goes quiet. While the simulator says
+    it is paused nothing is a stall, and a pause's end starts the wait again.
+    """
+
+    def __init__(self, stall_time: float, now: float, nodes: list[str]) -> None:
+        self.stall_time = stall_time
+        self.progress_at = now
+        self.heard_at = dict.fromkeys(nodes, now)  # node -> its last heartbeat (from the watch's start)
+        self.ticks: int | None = None
+        self.paused = False
+        self.waiting: dict[int, float] = {}  # robot -> how long the simulator has waited for its command [s]
+        self.retries: dict[int, int] = {}  # robot -> its learner's retrieval retries in its last heartbeat
+        self.grace: dict[str, float] = {}  # restarted node -> until when it may start up unheard
+
+    def heard(self, node: str, now: float) -> None:
+        self.heard_at[node] = now
+        if self.grace.pop(node, None) is not None:
+            self.progress_at = max(self.progress_at, now)
+
+    def simulator_said(self, ticks: int, paused: bool, waiting: dict[int, float], now: float) -> None:
+        if ticks != self.ticks or paused or self.paused:
+            self.progress_at = now
+        self.ticks, self.paused, self.waiting = ticks, paused, waiting
+
+    def learner_said(self, robot: int, retries: int) -> None:
+        self.retries[robot] = retries
+
+    def progressed(self, now: float) -> None:
+        self.progress_at = now
+
+    def restarted(self, node: str, now: float, startup: float) -> None:
+        """``node`` is being restarted: it may take ``startup`` seconds to be heard again."""
+        self.grace[node] = now + startup
+        self.heard_at[node] = self.progress_at = now
+        self.ticks = None
+
+    def verdict(self, now: float, retrieval: str | None = None) -> Stall | None:
+        """The stall, if the graph has made no progress or a node has been quiet for ``stall_time``; else None."""
+        self.grace = {node: until for node, until in self.grace.items() if until > now}
+        if self.paused or self.grace:
+            return None
+        still = now - self.progress_at
+        quiet = sorted((now - at, node) for node, at in self.heard_at.items() if now - at > self.stall_time)
+        head = f"the graph is stalled (--stall-time {self.stall_time:g} s, not paused): "
+        if quiet:
+            seconds, node = quiet[-1]
+            progress = f"no progress for {still:.0f} s" if node == "simulator" or still > self.stall_time else "the simulator still ticks"
+            return Stall(node, head + f"{node} went quiet (nothing from it on /diagnostics for {seconds:.0f} s); {progress}")
+        if still <= self.stall_time:
+            return None
+        waited = max(self.waiting.items(), key=lambda item: item[1], default=None)
+        if waited is None or waited[1] <= 0:
+            return Stall("simulator", head + f"no progress for {still:.0f} s: the simulator answers but does not tick")
+        robot, seconds = waited
+        learner = f"learner_{ROBOT_NAMES[robot]}"
+        if retrieval is not None and self.retries.get(robot, 0) > 0:
+            return Stall(retrieval, head + f"no progress for {still:.0f} s: the simulator has waited {seconds:.0f} s for "
+                         f"{ROBOT_NAMES[robot]}'s command, whose learner asks {retrieval} again and again without an answer "
+                         f"({self.retries[robot]} retries in its last second): {retrieval} went quiet")  # fmt: skip
+        return Stall(learner, head + f"no progress for {still:.0f} s: the simulator has waited {seconds:.0f} s for "
+                     f"{ROBOT_NAMES[robot]}'s command: {learner} sends none")  # fmt: skip
+
+
 # ------------------------------------------------------------------ the launcher
 class Launcher:
     def __init__(self, args: LaunchSettings) -> None:
@@ -374,6 +461,8 @@ class Launcher:
         self.sim_restarted_at: list[int] = []  # results played at each respawn of the simulator
         self.warnings: list[str] = []  # said again at the end, and kept in run.json
         self.in_force: dict[str, dict[str, dict]] = {}  # node -> settings class name -> the values it runs with (it said)
+        self.stall: StallWatch | None = None  # from the resume on
+        self.heartbeats: dict[str, str] = {}  # a /diagnostics status's source -> the node (spec name) it is of
 
     # -------------------------------------------------------------- processes
     def specs(self) -> list[NodeSpec]:
@@ -564,11 +653,21 @@ class Launcher:
         a = self.args
         path = self.out / "checkpoints" / f"{ROBOT_NAMES[robot]}.ckpt"
         if not path.exists():
-            return None, f"no checkpoint was saved yet ({path.name}; --checkpoint-every {checkpoint_every(a)})"
+            return None, self.failed_saves(robot) or f"no checkpoint was saved yet ({path.name}; --checkpoint-every {checkpoint_every(a)})"
         try:
             return checkpoint.load(path, algorithm=a.algorithm, seed=a.seed, session=a.session, robot=robot).trials, ""
         except checkpoint.CheckpointError as err:
             return None, str(err)
+
+    def failed_saves(self, robot: int) -> str:
+        """Why robot ``robot``'s learner saved no checkpoint, if it tried: its folder cannot be written, or its last
+        save failure as its log says; "" if it did not try (or the log has no failure)."""
+        problem = ros_env.unwritable(self.out / "checkpoints")
+        if problem:
+            return f"the checkpoint folder {problem}"
+        name = f"learner_{ROBOT_NAMES[robot]}"
+        failures = [line.strip() for line in self.log_tail(name, lines=200).splitlines() if "cannot save checkpoint" in line]
+        return f"its saves failed: {failures[-1]}" if failures else ""
 
     def learned(self, robot: int) -> int:
         """Trials robot ``robot``'s learner reported learning, by its last statistics (0: none yet)."""
@@ -599,6 +698,8 @@ class Launcher:
         """After the stop: each learner's checkpoint holds what it last reported learning, or the run says why not."""
         if self.args.algorithm not in LEARNING_ALGORITHMS:
             return
+        lost: list[str] = []  # every learner's, in one line: a full disk costs both theirs
+        learnable = sum(row["outcome"] != "reset" for row in self.rows)  # a trial cut short is not learned
         for robot in range(N_ATTACKERS):
             name = f"learner_{ROBOT_NAMES[robot]}"
             if name not in self.children:
@@ -608,14 +709,16 @@ class Launcher:
             if trials is None or trials < learned:
                 tail = self.last_error(name)
                 have = why if trials is None else f"checkpoints/{ROBOT_NAMES[robot]}.ckpt holds {trials} trials"
-                self.failed = self.failed or (f"{name}'s final checkpoint is not saved: {have}, its learner learned {learned}"
-                                              + (f"; its log ends with: {tail}" if tail else ""))  # fmt: skip
-            elif trials < len(self.rows):
-                self.warnings.append(f"{name}'s table holds {trials} of the {len(self.rows)} trials played: the others ended "
-                                     "while it was down, or after its last checkpoint before it died")  # fmt: skip
-            elif trials > len(self.rows):
-                self.warnings.append(f"{name}'s table holds {trials} trials, {trials - len(self.rows)} more than the "
-                                     f"{len(self.rows)} in trials.csv: a simulator that died ended them, its results lost")  # fmt: skip
+                lost.append(f"{name}'s final checkpoint is not saved: {have}, its learner learned {learned}"
+                            + (f"; its log ends with: {tail}" if tail and tail not in have else ""))  # fmt: skip
+            elif trials < learnable:
+                self.warnings.append(f"{name}'s table holds {trials} of the {learnable} trials played to an outcome: the "
+                                     "others ended while it was down, or after its last checkpoint before it died")  # fmt: skip
+            elif trials > learnable:
+                self.warnings.append(f"{name}'s table holds {trials} trials, {trials - learnable} more than the "
+                                     f"{learnable} played to an outcome in trials.csv: a simulator that died ended them, its results lost")  # fmt: skip
+        if lost:
+            self.failed = self.failed or "; ".join(lost)
 
     def check_other_graph(self, force: bool = False) -> None:
         """Until this graph plays: refuse to run beside another graph with this graph's names.
@@ -687,6 +790,7 @@ class Launcher:
         import rclpy
         from cbharl_msgs.msg import LearningStats, TrialResult
         from cbharl_msgs.srv import RetrieveCase
+        from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.signals import SignalHandlerOptions
         from std_srvs.srv import Trigger
 
@@ -704,6 +808,7 @@ class Launcher:
             )
             for r in range(N_ATTACKERS)
         ]
+        node.create_subscription(DiagnosticArray, graph.DIAGNOSTICS, self.on_diagnostics, graph.DIAGNOSTICS_QOS)
         self.service = node.create_client(RetrieveCase, graph.RETRIEVE_CASE)
         self.pause = node.create_client(Trigger, "simulator/pause")
         self.resume = node.create_client(Trigger, "simulator/resume")
@@ -743,10 +848,12 @@ class Launcher:
             self.spin(0.05)
 
     def call(self, client) -> bool:
-        """Call a std_srvs/Trigger service and wait (up to 10 s) for its answer; False if the run failed.
+        """Call a std_srvs/Trigger service and wait (up to REQUEST_TIMEOUT) for its answer; False if the run failed.
 
-        Not if another graph is seen: a request goes to every server of the name, and another
-        graph's simulator, paused by this launcher and then left, would stay paused.
+        No answer in time, or an answer ``success: false``, fails the run naming the service
+        (it was taken for a success: a simulator stopped then stayed paused, and the run waited
+        for ever). Not called if another graph is seen: a request goes to every server of the
+        name, and another graph's simulator, paused by this launcher and then left, would stay paused.
         """
         from std_srvs.srv import Trigger
 
@@ -754,10 +861,16 @@ class Launcher:
         if self.failed:
             return False
         future = client.call_async(Trigger.Request())
-        deadline = time.monotonic() + 10.0
-        while not future.done() and time.monotonic() < deadline and not self.interrupted:
+        deadline = time.monotonic() + REQUEST_TIMEOUT
+        while not future.done() and time.monotonic() < deadline and not self.interrupted and not self.failed:
             self.spin(0.05)
-        return not self.failed
+        name = self.node.resolve_service_name(client.srv_name)
+        if not future.done() and not self.interrupted and not self.failed:
+            client.remove_pending_request(future)
+            self.failed = f"{name} did not answer within {REQUEST_TIMEOUT:g} s: the simulator does not respond (stopped or hung?)"
+        elif future.done() and future.result() is not None and not future.result().success and not self.failed:
+            self.failed = f"{name} refused: {future.result().message}"
+        return not self.failed and not self.interrupted
 
     def on_result(self, msg, info) -> None:
         if self.results_seen.note(info) and not self.failed:
@@ -768,16 +881,63 @@ class Launcher:
                 self.say(f"missed the results of trials 0..{msg.trial - 1} (the simulator ran ahead of discovery)")
         if msg.trial + 1 >= self.sim_trials:
             self.sim_done = True  # the simulator played its max_trials
-        row = {"trial": msg.trial, "outcome": outcome_name(msg.outcome), "steps": msg.steps, "duration": round(msg.duration, 4),
+        cut_short = msg.outcome == Outcome.NONE  # a reset ended it (the simulator's ~/reset_trial)
+        row = {"trial": msg.trial, "outcome": "reset" if cut_short else outcome_name(msg.outcome), "steps": msg.steps, "duration": round(msg.duration, 4),
                "wall_time": round(time.monotonic() - self.started, 4)}  # fmt: skip
         for r in range(N_ATTACKERS):
             row[f"return_{ROBOT_NAMES[r]}"] = msg.returns[r] if r < len(msg.returns) else ""
             row[f"decisions_{ROBOT_NAMES[r]}"] = msg.decisions[r] if r < len(msg.decisions) else ""
         self.rows.append(row)
         self.outcomes.append(int(msg.outcome))
+        if self.stall is not None:
+            self.stall.progressed(time.monotonic())
         if self.bar is not None:
             self.bar.update(1)
             self.bar.set_postfix_str(self.progress_text(), refresh=False)
+
+    def on_diagnostics(self, msg) -> None:
+        """A heartbeat of the simulator or a learner (their statuses on /diagnostics, every second), for the stall watch."""
+        if self.stall is None:
+            return
+        now = time.monotonic()
+        for status in msg.status:
+            source, _, what = status.name.partition(": ")
+            node = self.heartbeats.get(source)
+            if node is None:
+                continue
+            self.stall.heard(node, now)
+            values = {pair.key: pair.value for pair in status.values}
+            try:
+                if node == "simulator" and what == "commands":
+                    waiting = {r: float(values.get(f"waiting_{ROBOT_NAMES[r]}", 0.0)) for r in range(N_ATTACKERS)}
+                    self.stall.simulator_said(int(values["ticks"]), values.get("paused") == "True", waiting, now)
+                elif what == "decisions":
+                    self.stall.learner_said(ROBOT_NAMES.index(source.rsplit("/", 2)[-2]), int(values.get("retrieval_retries", 0)))
+            except (KeyError, ValueError):
+                pass  # another version's status: heard, nothing more
+
+    def watch_for_stalls(self) -> None:
+        """From the resume on: hear the simulator and the learners, and know when the graph progresses."""
+        self.heartbeats = {"simulator": "simulator"} | {
+            f"{learner_namespace(self.ns, r)}/learner": f"learner_{ROBOT_NAMES[r]}" for r in range(N_ATTACKERS)}  # fmt: skip
+        self.stall = StallWatch(self.args.stall_time, time.monotonic(), list(self.heartbeats.values()))
+
+    def check_stall(self) -> None:
+        """A stalled graph: restart the node to blame (--respawn, while it has respawns left) or fail the run naming it."""
+        if self.stall is None or self.sim_done or self.failed:
+            return
+        now = time.monotonic()
+        stall = self.stall.verdict(now, "retrieval" if "retrieval" in self.host else None)
+        if stall is None:
+            return
+        child = self.children[self.host[stall.node]]
+        if self.args.respawn and child.respawns < self.args.max_respawns and child.proc.poll() is None:
+            self.warnings.append(stall.report)
+            self.say(f"{stall.report}; killing {child.spec.name} (pid {child.proc.pid}) to respawn it")
+            os.killpg(child.proc.pid, signal.SIGKILL)  # check_children respawns it (a stopped process too)
+            self.stall.restarted(stall.node, now, START_TIMEOUT)
+        else:
+            self.failed = stall.report + ("; it has no respawns left" if self.args.respawn else "; stopping the run (--respawn would restart it)")
 
     def on_stats(self, r: int, msg, info) -> None:
         if self.stats_seen[r].note(info) and not self.failed:
@@ -793,7 +953,7 @@ class Launcher:
         either order; the k-th statistics of trial t go with the k-th result of trial t
         (a restarted simulator plays trial numbers again).
         """
-        rows = [dict(row, notes="") for row in self.rows]
+        rows = [dict(row, notes=CUT_SHORT_NOTE.format(steps=row["steps"]) if row["outcome"] == "reset" else "") for row in self.rows]
         for index in self.sim_restarted_at:
             if index < len(rows):
                 rows[index]["notes"] = "the simulator was respawned before this trial: its trial numbers start again at 0"
@@ -866,10 +1026,16 @@ class Launcher:
         except OSError as err:
             print(f"cbharl-launch: --out {self.out}: cannot create it ({err.strerror or err})", file=sys.stderr)
             return 2
+        for folder in (self.out, self.out / "logs", self.out / "checkpoints"):
+            problem = ros_env.unwritable(folder)
+            if problem:  # a run whose learning or results cannot be saved is not started
+                print(f"cbharl-launch: --out: {problem}", file=sys.stderr)
+                return 2
         ros_env.apply_defaults(os.environ)
         try:
+            ros_env.check_environment(os.environ)  # the launcher's own rclpy; its nodes check theirs
             self.env = ros_env.workspace_environ()
-        except ros_env.WorkspaceError as err:
+        except (ros_env.EnvironmentProblem, ros_env.WorkspaceError) as err:
             print(f"cbharl-launch: {err}", file=sys.stderr)
             return 2
         self.env |= {"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0", "ROS_LOG_DIR": str(self.out / "logs" / "ros")}
@@ -982,6 +1148,7 @@ class Launcher:
         self.spin_for(DISCOVERY_SETTLE)
         self.ask_parameters(list(specs.values()))
         self.resumed = True
+        self.watch_for_stalls()
         if not self.call(self.resume):
             return 1
         # Done with waiting for the service: a client left here would get a copy of every answer.
@@ -997,6 +1164,7 @@ class Launcher:
             self.spin(0.05)
             self.check_children()
             self.check_other_graph()
+            self.check_stall()
             if self.failed:
                 return 1
             if len(self.outcomes) >= a.trials or self.sim_done:

@@ -55,7 +55,7 @@ from cbharl_sim.ros.params import ParameterBinding
 from cbharl_sim.ros.run import Component, interrupts_deferred, run_nodes
 from cbharl_sim.ros.scripted_attacker_node import robot_index
 from cbharl_sim.ros.writers import ADVICE, WriterWatch
-from cbharl_sim.vocabulary import ROBOT_NAMES, Outcome
+from cbharl_sim.vocabulary import ROBOT_NAMES
 
 WATCHDOG_PERIOD = 0.1  # [s] lockstep: how often an unanswered question is checked for retry_period
 DIAGNOSTICS_PERIOD = 1.0  # [s]
@@ -245,8 +245,6 @@ class LearnerNode(Node):
         if every and agent.trials % every == 0:
             self.save_checkpoint()
         self._stats_pub.publish(out)
-        if stats.outcome == Outcome.NONE:
-            self.get_logger().warn(f"trial {msg.trial} ended without an outcome")
 
     def suggestions_ready(self) -> bool:
         return self._suggestions is not None and self._suggestions.get_publisher_count() > 0

@@ -130,6 +130,10 @@ class RetrievalNode(Node):
         if size > LARGE_CASE_FILE:
             self.get_logger().info(f"loading case file {case_file} ({size / 2**20:.1f} MiB)")
 
+    def say_stopping(self) -> None:
+        """Say that the node stops (a large case base takes a while to release: a SIGTERM is not ignored)."""
+        self.get_logger().info(f"stopping: releasing the {len(self._case_base)} cases (seconds, for a large case base)")
+
     def _on_config(self, config: RetrievalConfig) -> None:
         # New thresholds, same case base and the same active case.
         self._tracker.retriever = Retriever(self._case_base, config)
@@ -229,7 +233,8 @@ class RetrievalNode(Node):
 
 
 #: How a program runs this node (alone: :func:`main`; with others: ``cbharl_sim.ros.container``).
-COMPONENT = Component("retrieval", RetrievalNode, bad_start_errors=(SettingError, CaseBaseError))
+COMPONENT = Component("retrieval", RetrievalNode, bad_start_errors=(SettingError, CaseBaseError),
+                      before_destroy=RetrievalNode.say_stopping)
 
 
 def main(args: list[str] | None = None) -> None:

@@ -257,6 +257,7 @@ def run_nodes(program: str, components: list[Component], args: list[str] | None 
         for current, argv in zip(components, own_args):
             sections.append(check_params_files(argv))
         current = process
+        ros_env.check_environment(os.environ)
         signal.signal(signal.SIGINT, interrupt_once)
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         kinds = []
@@ -279,7 +280,7 @@ def run_nodes(program: str, components: list[Component], args: list[str] | None 
     except _ROS_ARGS_ERRORS as err:
         rclpy.try_shutdown()
         exit_on_setting_error(current.program, ros_error_line(err))
-    except current.bad_start_errors as err:
+    except (ros_env.EnvironmentProblem, *current.bad_start_errors) as err:
         rclpy.try_shutdown()
         exit_on_setting_error(current.program, err)
     except current.refusal_errors as err:

@@ -295,6 +295,7 @@ class SimulatorNode(Node):
         while self._requests:
             kind, value = self._requests.popleft()
             if kind == "reset":
+                self._end_cut_short()
                 if value is not None:
                     self._batch.reseed(0, value)
                 self._needs_reset = True
@@ -409,6 +410,23 @@ class SimulatorNode(Node):
             self._trials_done += 1
             self._needs_reset = True
         return ticks
+
+    def _end_cut_short(self) -> None:
+        """A reset of a running trial ends it without an outcome: its terminal state (``done``, OUTCOME_NONE) and its
+        result go out as for any trial, so that the learners drop its decision knowingly (they warned of a restarted
+        simulator) and the run records it (``trials.csv`` lost it)."""
+        s = self._batch.s
+        if self._needs_reset or s.done[0]:
+            return  # between trials: nothing is cut short
+        s.done[0] = True  # the next tick starts the new trial (batch.reset)
+        self._pending = [None] * N_ATTACKERS
+        self._publish_state()
+        self._result_pub.publish(
+            trial_result_msg(s.trial[0], s.outcome[0], s.step[0], self._batch.config.dt, np.full(N_ATTACKERS, s.trial_return[0]),
+                             s.decisions[0], self._stamp())
+        )  # fmt: skip
+        self._trials_done += 1
+        self.get_logger().info(f"trial {s.trial[0]} is cut short at step {s.step[0]} by a reset (~/reset_trial)")
 
     def _note_waiting(self) -> None:
         """After a tick: start the wait of each robot that now must decide, end the others'."""

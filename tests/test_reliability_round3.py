@@ -1,0 +1,175 @@
+"""Issue 22 (reliability, round 3): a stalled graph, the environment checked first, unwritable folders, lost checkpoints."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import other_domain
+from rosprobe import RETRIEVAL, LEARNER, node_argv, simulator_argv
+from test_reliability_round2 import launch, rows_of  # noqa: F401 - launch is a fixture
+
+from cbharl_agents import checkpoint
+
+pytestmark = pytest.mark.graph
+
+
+@contextlib.contextmanager
+def read_only_folder(where):
+    """A read-only tmpfs on ``where`` (root writes through permissions; a read-only mount refuses root too)."""
+    where.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(where)], check=True)
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=True)
+
+
+LAUNCHER = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "q", "--trials", "2", "--quiet"]
+NODES = {"simulator": simulator_argv(), "retrieval": node_argv(RETRIEVAL), "learner": node_argv(LEARNER, "algorithm:=q")}
+
+
+@pytest.mark.parametrize("variable", ["domain_233", "domain_abc", "read_only_home"])
+def test_the_launcher_and_every_node_check_the_environment_before_rclpy(tmp_path, variable):
+    """Fast DDS's coloured port error and exit 1 (233), rcl tracebacks (abc, a HOME whose log folder cannot be made):
+    now one line naming the variable, exit 2."""
+    home = tmp_path / "home"
+    with read_only_folder(home):
+        env = dict(os.environ)
+        env.pop("ROS_LOG_DIR", None), env.pop("ROS_HOME", None)
+        if variable == "read_only_home":
+            env["HOME"], expected = str(home), (f"ROS's log folder (from HOME): {home}/.ros/log cannot be made (Read-only file "
+                                                "system); set ROS_LOG_DIR (or ROS_HOME) to a folder that can be written")  # fmt: skip
+        else:
+            value = variable.removeprefix("domain_")
+            env["ROS_DOMAIN_ID"], expected = value, f"ROS_DOMAIN_ID = '{value}' is not allowed: expected an integer 0 to 232, or unset"
+        for program, argv in {"cbharl-launch": [*LAUNCHER, "--out", str(tmp_path / "out")], **NODES}.items():
+            result = subprocess.run(argv, capture_output=True, text=True, timeout=120, env=env)
+            lines = (result.stdout + result.stderr).strip().splitlines()
+            assert result.returncode == 2 and lines == [f"{program}: {expected}"], (program, result.returncode, lines)
+
+
+def test_a_read_only_checkpoint_folder_is_refused_before_the_run_starts(tmp_path):
+    """It was found only at a respawn, as 'no checkpoint was saved yet' (the save failures only in the learner's log)."""
+    out = tmp_path / "out"
+    with read_only_folder(out / "checkpoints"):
+        result = subprocess.run([*LAUNCHER, "--respawn", "--out", str(out)], capture_output=True, text=True, timeout=120)
+    lines = (result.stdout + result.stderr).strip().splitlines()
+    assert result.returncode == 2 and lines == [f"cbharl-launch: --out: {out}/checkpoints cannot be written (Read-only file system)"], lines
+
+
+STALL_TIME = 6.0  # [s]: the test's --stall-time (the simulator stays stopped for longer)
+
+
+def stop_the_simulator_once_trials_are_played(run, out) -> int:
+    """SIGSTOP the simulator once the learners have saved their first checkpoint (the trials are being played); its pid."""
+    deadline = time.monotonic() + 180
+    while not all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)):
+        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
+        time.sleep(0.1)
+    simulator = run.pids()["simulator"][0]
+    os.killpg(simulator, signal.SIGSTOP)
+    return simulator
+
+
+def test_a_stalled_graph_is_reported_naming_the_simulator_and_stopped_with_everything_saved(launch, tmp_path):  # noqa: F811
+    """The simulator SIGSTOPped after the first trials: the run used to wait without a word until Ctrl-C."""
+    out = tmp_path / "out"
+    run = launch(out, "--algorithm", "q", "--trials", "400", "--checkpoint-every", "1", "--stall-time", str(STALL_TIME),
+                 dom=other_domain(19))  # fmt: skip
+    simulator = stop_the_simulator_once_trials_are_played(run, out)
+    try:
+        code = run.wait()
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(simulator, signal.SIGCONT)
+    failure = [line for line in run.lines if "the graph is stalled" in line]
+    assert code == 1 and failure, run.output
+    assert re.match(r"cbharl-launch: the graph is stalled \(--stall-time 6 s, not paused\): simulator went quiet \(nothing from it "
+                    r"on /diagnostics for \d+ s\); no progress for \d+ s; stopping the run \(--respawn would restart it\)$",
+                    failure[-1]), failure  # fmt: skip
+    assert len(failure) == 1, failure  # said once
+    report = json.loads((out / "run.json").read_text())
+    assert report["failed"].startswith("the graph is stalled") and 0 < report["trials_played"] < 400
+    assert len(rows_of(out)) == report["trials_played"]
+    for robot in (0, 1):  # each learner's final checkpoint holds what it learned
+        saved = checkpoint.load(out / "checkpoints" / f"attacker{robot + 1}.ckpt", algorithm="q", seed=4, session=0, robot=robot)
+        assert saved.trials == report["trials_played"], (saved.trials, report["trials_played"])
+
+
+def test_a_stalled_simulator_is_respawned_under_respawn_and_the_run_ends(launch, tmp_path):  # noqa: F811
+    out = tmp_path / "out"
+    trials = 100
+    run = launch(out, "--algorithm", "q", "--trials", str(trials), "--respawn", "--stall-time", str(STALL_TIME), dom=other_domain(20))
+    simulator = stop_the_simulator_once_trials_are_played(run, out)
+    code = run.wait()
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(simulator, signal.SIGCONT)
+    assert code == 0, run.output
+    assert re.search(rf"the graph is stalled .*simulator went quiet .*; killing simulator \(pid {simulator}\) to respawn it",
+                     run.output), run.output  # fmt: skip
+    assert re.search(r"simulator \(pid \d+\) exited with code -9; the simulator is respawned after \d+ trials", run.output), run.output
+    report = json.loads((out / "run.json").read_text())
+    assert report["trials_played"] == trials and report["nodes"]["simulator"]["respawns"] == 1
+
+
+def test_a_trial_cut_short_by_a_reset_is_a_row_of_trials_csv_with_its_cause_and_no_learner_warns(launch, tmp_path):  # noqa: F811
+    """It was dropped from trials.csv (the summary counted fewer trials) and the learners warned "the simulator restarted?"."""
+    from cbharl_msgs.srv import ResetTrial
+    from rosprobe import Probe
+
+    out = tmp_path / "out"
+    trials = 150
+    run = launch(out, "--algorithm", "q", "--trials", str(trials), "--checkpoint-every", "1", dom=int(os.environ["ROS_DOMAIN_ID"]))
+    deadline = time.monotonic() + 180
+    while not (out / "checkpoints" / "attacker1.ckpt").exists():
+        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
+        time.sleep(0.1)
+    probe = Probe("round3_reset")
+    try:
+        for _ in range(3):
+            assert probe.call(ResetTrial, "/simulator/reset_trial", ResetTrial.Request(), timeout=60).success
+            time.sleep(0.05)
+    finally:
+        probe.close()
+    assert run.wait() == 0, run.output
+    rows = rows_of(out)
+    cut = [row for row in rows if row["outcome"] == "reset"]
+    assert len(rows) == trials and cut, [row["outcome"] for row in rows]
+    assert all(row["notes"].startswith(f"cut short by a reset (/simulator/reset_trial) after {row['steps']} steps") for row in cut)
+    logs = {r: (out / "logs" / f"learner_attacker{r}.log").read_text() for r in (1, 2)}
+    for r, log in logs.items():
+        assert "restarted?" not in log and "ended unseen" not in log, log[-2000:]
+        assert "was cut short by a reset of the simulator" in log
+        saved = checkpoint.load(out / "checkpoints" / f"attacker{r}.ckpt", algorithm="q", seed=4, session=0, robot=r - 1)
+        assert saved.trials == trials - len(cut)  # a trial cut short is not learned
+    assert "table holds" not in run.output, run.output
+
+
+def test_sigterm_to_a_retrieval_service_that_loaded_a_large_case_base_is_said_at_once(spawn, tmp_path):
+    """It took 15-35 s to stop and said nothing: now it says what it does at once (releasing the case base takes seconds)."""
+    from conftest import wait_for_line
+    from rosprobe import Probe
+    from test_casebase import GOOD
+    from test_retrieval_node import ask, state_at_case
+
+    case = GOOD.split("\n", 1)[1]
+    big = tmp_path / "big.yaml"
+    big.write_text("cases:\n" + "".join(case.replace("wing_left", f"wing_{i}") for i in range(30_000)))
+    node = spawn(*node_argv(RETRIEVAL, f"case_file:={big}"))
+    wait_for_line(node, re.compile(r"retrieval: 120000 cases \(30000 hand-written"), 200)
+    probe = Probe("round3_sigterm")
+    try:
+        ask(probe, state_at_case(0), 0)  # it spins: its signal handlers are in place (before, SIGTERM ends it at once)
+    finally:
+        probe.close()
+    os.killpg(node.pid, signal.SIGTERM)
+    wait_for_line(node, re.compile(r"\[retrieval\]: stopping: releasing the 120000 cases \(seconds, for a large case base\)$"), 10)
+    assert node.wait(timeout=120) == 0
