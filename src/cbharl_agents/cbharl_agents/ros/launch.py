@@ -641,6 +641,7 @@ class Launcher:
                     what += "; " + warning
                 self.say(f"{what}; respawning it ({child.respawns} of {self.args.max_respawns})")
                 self.start(spec)
+                self.give_startup_time(name)
                 continue
             self.failed = f"{what} before the run ended" + (f"; its log ends with:\n{self.log_tail(name)}" if self.log_tail(name) else "")
             return
@@ -921,6 +922,13 @@ class Launcher:
         self.heartbeats = {"simulator": "simulator"} | {
             f"{learner_namespace(self.ns, r)}/learner": f"learner_{ROBOT_NAMES[r]}" for r in range(N_ATTACKERS)}  # fmt: skip
         self.stall = StallWatch(self.args.stall_time, time.monotonic(), list(self.heartbeats.values()))
+
+    def give_startup_time(self, child: str) -> None:
+        """The nodes of a (re)started ``child`` may start up unheard (loading their compiled kernels) before a stall counts."""
+        if self.stall is not None:
+            for node, host in self.host.items():
+                if host == child and node in self.stall.heard_at:
+                    self.stall.restarted(node, time.monotonic(), START_TIMEOUT)
 
     def check_stall(self) -> None:
         """A stalled graph: restart the node to blame (--respawn, while it has respawns left) or fail the run naming it."""
