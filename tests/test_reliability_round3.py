@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import pathlib
 import re
 import signal
 import subprocess
@@ -17,8 +18,10 @@ from rosprobe import RETRIEVAL, LEARNER, node_argv, simulator_argv
 from test_reliability_round2 import launch, rows_of  # noqa: F401 - launch is a fixture
 
 from cbharl_agents import checkpoint
+from cbharl_agents.ros.launch import StallWatch
 
-pytestmark = pytest.mark.graph
+# The stalled-graph runs wait up to 180 s for their first checkpoints, then up to LAUNCH_TIMEOUT (240 s) for the run to end.
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
 
 
 @contextlib.contextmanager
@@ -117,7 +120,80 @@ def test_a_stalled_simulator_is_respawned_under_respawn_and_the_run_ends(launch,
                      run.output), run.output  # fmt: skip
     assert re.search(r"simulator \(pid \d+\) exited with code -9; the simulator is respawned after \d+ trials", run.output), run.output
     report = json.loads((out / "run.json").read_text())
-    assert report["trials_played"] == trials and report["nodes"]["simulator"]["respawns"] == 1
+    assert report["trials_played"] == trials and report["nodes"]["simulator"]["respawns"] >= 1
+    # Every respawn was the stall watch's (a new simulator Fast DDS leaves deaf to a learner is respawned again).
+    kills = re.findall(r"; killing (\w+) \(pid \d+\) to respawn it", run.output)
+    assert sorted(kills) == sorted(name for name, node in report["nodes"].items() for _ in range(node["respawns"])), run.output
+
+
+def shared_memory_ports(pid: int) -> list[pathlib.Path]:
+    """The Fast DDS shared-memory ports process ``pid`` listens on: the files whose ``_el`` lock it holds open."""
+    locks = [os.readlink(fd) for fd in pathlib.Path(f"/proc/{pid}/fd").iterdir()]
+    return sorted(pathlib.Path(lock.removesuffix("_el")) for lock in locks if re.search(r"/fastrtps_port\d+_el$", lock))
+
+
+def test_a_simulator_that_does_not_receive_a_restarted_learners_commands_is_respawned_and_the_run_ends(launch, tmp_path):  # noqa: F811
+    """The fault the test above met (in CI; here once in 23 runs on a loaded machine) made on purpose: the simulator's shared-memory
+    ports unlinked, so that every process that opens them from now on writes into a file the simulator does not read; then
+    attacker1's learner killed. Each new learner was blamed in turn and the run failed; the simulator is respawned now."""
+    out = tmp_path / "out"
+    trials = 20
+    run = launch(out, "--algorithm", "q", "--trials", str(trials), "--respawn", "--stall-time", str(STALL_TIME), dom=other_domain(9))
+    deadline = time.monotonic() + 180
+    while not all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)):
+        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
+        time.sleep(0.1)
+    pids = run.pids()
+    simulator = pids["simulator"][0]
+    ports = shared_memory_ports(simulator)
+    assert ports, f"the simulator (pid {simulator}) holds no Fast DDS shared-memory port"
+    for port in ports:
+        port.unlink()
+    os.killpg(pids["learner_attacker1"][0], signal.SIGKILL)
+    assert run.wait() == 0, run.output
+    assert re.search(rf"the simulator has waited \d+ s for attacker1's command, since before learner_attacker1 was restarted \d+ s "
+                     rf"ago: the simulator does not receive its commands; killing simulator \(pid {simulator}\) to respawn it",
+                     run.output), run.output  # fmt: skip
+    report = json.loads((out / "run.json").read_text())
+    assert report["trials_played"] == trials and report["nodes"]["simulator"]["respawns"] >= 1, run.output
+
+
+def test_a_learner_whose_restart_did_not_end_the_simulators_wait_for_it_blames_the_simulator():
+    """Seen (in CI; here once in 23 runs): a simulator respawned after a SIGSTOP logged a Fast DDS shared-memory error at its
+    start and then never received attacker1's commands, though attacker1 received its states; the watch blamed
+    learner_attacker1 five times, each new learner unheard as the last, and the run failed. A wait that outlives a
+    restart of the learner blames the other end, the simulator."""
+    nodes = ["simulator", "learner_attacker1", "learner_attacker2"]
+    watch = StallWatch(STALL_TIME, 0.0, nodes)
+    waiting_since = 0.0  # the simulator waits for attacker1's command from t = 0 on, and never ticks
+
+    def heartbeats(start: int, end: int, unheard: str = "") -> None:
+        for t in range(start, end):
+            for node in nodes:
+                if node != unheard:
+                    watch.heard(node, t)
+            watch.simulator_said(500, False, {0: t - waiting_since, 1: 0.0}, t)
+
+    heartbeats(0, 7)
+    assert watch.verdict(6.0) is None
+    stall = watch.verdict(7.0)
+    assert stall.node == "learner_attacker1" and stall.report.endswith("attacker1's command: learner_attacker1 sends none"), stall
+    watch.restarted("learner_attacker1", 7.0, 60.0)
+    heartbeats(7, 12, unheard="learner_attacker1")  # the new learner loads its kernels: unheard, and no verdict
+    assert all(watch.verdict(t) is None for t in range(7, 12))
+    heartbeats(12, 19)  # heard from t = 12: it has stall_time to be answered
+    assert watch.verdict(18.0) is None
+    stall = watch.verdict(19.0)
+    assert stall.node == "simulator", stall
+    assert stall.report == ("the graph is stalled (--stall-time 6 s, not paused): no progress for 7 s: the simulator has waited "
+                            "18 s for attacker1's command, since before learner_attacker1 was restarted 12 s ago: the "
+                            "simulator does not receive its commands")  # fmt: skip
+    # A new simulator waits anew: a wait for attacker1 that began after the learner's restart blames the learner again.
+    watch.restarted("simulator", 19.0, 60.0)
+    waiting_since = 22.0
+    heartbeats(22, 29)
+    stall = watch.verdict(29.0)
+    assert stall.node == "learner_attacker1", stall
 
 
 def test_a_trial_cut_short_by_a_reset_is_a_row_of_trials_csv_with_its_cause_and_no_learner_warns(launch, tmp_path):  # noqa: F811

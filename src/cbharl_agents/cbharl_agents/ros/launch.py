@@ -55,6 +55,7 @@ import datetime
 import functools
 import io
 import json
+import math
 import os
 import pathlib
 import re
@@ -269,6 +270,7 @@ class Child:
         self.resumes: list[dict] = []  # learners: per respawn, what it resumed from (trials learned before, checkpoint's)
         self.exit_codes: list[int] = []  # of the processes before the current one
         self.noticed: int | None = None  # pid whose exit was handled
+        self.killed: int | None = None  # pid SIGKILLed for a stall (a loaded machine can take seconds to end it)
 
     def all_exit_codes(self) -> list:
         """Exit codes of every process of this node so far (None: still running)."""
@@ -367,6 +369,11 @@ class StallWatch:
     A node that publishes ``/diagnostics`` (the simulator and the learners, every second) is heard
     while its process runs its callbacks: a stopped or hung one goes quiet. While the simulator says
     it is paused nothing is a stall, and a pause's end starts the wait again.
+
+    The simulator waiting for a learner's command blames that learner, unless the learner was
+    restarted during that very wait: then a new learner process did not help, the fault is at
+    the link's other end (seen: a respawned simulator that Fast DDS's shared-memory transport left
+    unable to receive one learner's messages, from any of its processes), and the simulator is blamed.
     """
 
     def __init__(self, stall_time: float, now: float, nodes: list[str]) -> None:
@@ -378,6 +385,7 @@ class StallWatch:
         self.waiting: dict[int, float] = {}  # robot -> how long the simulator has waited for its command [s]
         self.retries: dict[int, int] = {}  # robot -> its learner's retrieval retries in its last heartbeat
         self.grace: dict[str, float] = {}  # restarted node -> until when it may start up unheard
+        self.restarted_at: dict[str, float] = {}  # node -> when it was last restarted
 
     def heard(self, node: str, now: float) -> None:
         self.heard_at[node] = now
@@ -398,7 +406,7 @@ class StallWatch:
     def restarted(self, node: str, now: float, startup: float) -> None:
         """``node`` is being restarted: it may take ``startup`` seconds to be heard again."""
         self.grace[node] = now + startup
-        self.heard_at[node] = self.progress_at = now
+        self.heard_at[node] = self.progress_at = self.restarted_at[node] = now
         self.ticks = None
 
     def verdict(self, now: float, retrieval: str | None = None) -> Stall | None:
@@ -424,8 +432,12 @@ class StallWatch:
             return Stall(retrieval, head + f"no progress for {still:.0f} s: the simulator has waited {seconds:.0f} s for "
                          f"{ROBOT_NAMES[robot]}'s command, whose learner asks {retrieval} again and again without an answer "
                          f"({self.retries[robot]} retries in its last second): {retrieval} went quiet")  # fmt: skip
-        return Stall(learner, head + f"no progress for {still:.0f} s: the simulator has waited {seconds:.0f} s for "
-                     f"{ROBOT_NAMES[robot]}'s command: {learner} sends none")  # fmt: skip
+        if self.restarted_at.get(learner, -math.inf) < now - seconds:  # not restarted since the wait began
+            return Stall(learner, head + f"no progress for {still:.0f} s: the simulator has waited {seconds:.0f} s for "
+                         f"{ROBOT_NAMES[robot]}'s command: {learner} sends none")  # fmt: skip
+        return Stall("simulator", head + f"no progress for {still:.0f} s: the simulator has waited {seconds:.0f} s for "
+                     f"{ROBOT_NAMES[robot]}'s command, since before {learner} was restarted "
+                     f"{now - self.restarted_at[learner]:.0f} s ago: the simulator does not receive its commands")  # fmt: skip
 
 
 # ------------------------------------------------------------------ the launcher
@@ -939,10 +951,13 @@ class Launcher:
         if stall is None:
             return
         child = self.children[self.host[stall.node]]
+        if child.killed == child.proc.pid:
+            return  # killed already: a heartbeat it sent before it ended may have ended its start-up time; it is respawned next
         if self.args.respawn and child.respawns < self.args.max_respawns and child.proc.poll() is None:
             self.warnings.append(stall.report)
             self.say(f"{stall.report}; killing {child.spec.name} (pid {child.proc.pid}) to respawn it")
             os.killpg(child.proc.pid, signal.SIGKILL)  # check_children respawns it (a stopped process too)
+            child.killed = child.proc.pid
             self.stall.restarted(stall.node, now, START_TIMEOUT)
         else:
             self.failed = stall.report + ("; it has no respawns left" if self.args.respawn else "; stopping the run (--respawn would restart it)")
