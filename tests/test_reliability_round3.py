@@ -196,6 +196,27 @@ def test_a_learner_whose_restart_did_not_end_the_simulators_wait_for_it_blames_t
     assert stall.node == "learner_attacker1", stall
 
 
+def test_what_a_killed_node_sent_before_it_ended_does_not_end_its_start_up_time():
+    """Seen on a loaded machine: a learner SIGKILLed for a stall took seconds to end, its last heartbeat ended the grace
+    of its restart, and it was reported quiet and killed a second time before its respawn."""
+    nodes = ["simulator", "learner_attacker1", "learner_attacker2"]
+    watch = StallWatch(STALL_TIME, 0.0, nodes)
+    watch.killed("learner_attacker2", 0.0, 60.0)
+    watch.heard("learner_attacker2", 1.0)  # a heartbeat it sent before it ended, read late
+    for t in range(1, 12):
+        for node in ("simulator", "learner_attacker1"):
+            watch.heard(node, t)
+        watch.simulator_said(t, False, {0: 0.0, 1: 0.0}, t)
+        assert watch.verdict(t) is None, (t, watch.verdict(t))
+    watch.restarted("learner_attacker2", 12.0, 60.0)  # respawned: its new process has its start-up time
+    assert watch.verdict(30.0) is None
+    watch.heard("learner_attacker2", 31.0)  # the new process is heard: its start-up is over, it is watched again
+    watch.heard("simulator", 38.0), watch.heard("learner_attacker1", 38.0)
+    watch.simulator_said(38, False, {0: 0.0, 1: 0.0}, 38.0)
+    stall = watch.verdict(38.0)
+    assert stall is not None and stall.node == "learner_attacker2" and "went quiet" in stall.report, stall
+
+
 def test_a_trial_cut_short_by_a_reset_is_a_row_of_trials_csv_with_its_cause_and_no_learner_warns(launch, tmp_path):  # noqa: F811
     """It was dropped from trials.csv (the summary counted fewer trials) and the learners warned "the simulator restarted?"."""
     from cbharl_msgs.srv import ResetTrial

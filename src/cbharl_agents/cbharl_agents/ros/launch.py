@@ -270,7 +270,6 @@ class Child:
         self.resumes: list[dict] = []  # learners: per respawn, what it resumed from (trials learned before, checkpoint's)
         self.exit_codes: list[int] = []  # of the processes before the current one
         self.noticed: int | None = None  # pid whose exit was handled
-        self.killed: int | None = None  # pid SIGKILLed for a stall (a loaded machine can take seconds to end it)
 
     def all_exit_codes(self) -> list:
         """Exit codes of every process of this node so far (None: still running)."""
@@ -386,10 +385,11 @@ class StallWatch:
         self.retries: dict[int, int] = {}  # robot -> its learner's retrieval retries in its last heartbeat
         self.grace: dict[str, float] = {}  # restarted node -> until when it may start up unheard
         self.restarted_at: dict[str, float] = {}  # node -> when it was last restarted
+        self.dying: set[str] = set()  # nodes killed to be restarted, not restarted yet
 
     def heard(self, node: str, now: float) -> None:
         self.heard_at[node] = now
-        if self.grace.pop(node, None) is not None:
+        if node not in self.dying and self.grace.pop(node, None) is not None:
             self.progress_at = max(self.progress_at, now)
 
     def simulator_said(self, ticks: int, paused: bool, waiting: dict[int, float], now: float) -> None:
@@ -403,8 +403,15 @@ class StallWatch:
     def progressed(self, now: float) -> None:
         self.progress_at = now
 
+    def killed(self, node: str, now: float, startup: float) -> None:
+        """``node`` is killed to be restarted: until :meth:`restarted`, what it sent before it ended does not end its grace
+        (a loaded machine took seconds to end a SIGKILLed learner, and its last heartbeat made it quiet and killed again)."""
+        self.restarted(node, now, startup)
+        self.dying.add(node)
+
     def restarted(self, node: str, now: float, startup: float) -> None:
         """``node`` is being restarted: it may take ``startup`` seconds to be heard again."""
+        self.dying.discard(node)
         self.grace[node] = now + startup
         self.heard_at[node] = self.progress_at = self.restarted_at[node] = now
         self.ticks = None
@@ -951,14 +958,11 @@ class Launcher:
         if stall is None:
             return
         child = self.children[self.host[stall.node]]
-        if child.killed == child.proc.pid:
-            return  # killed already: a heartbeat it sent before it ended may have ended its start-up time; it is respawned next
         if self.args.respawn and child.respawns < self.args.max_respawns and child.proc.poll() is None:
             self.warnings.append(stall.report)
             self.say(f"{stall.report}; killing {child.spec.name} (pid {child.proc.pid}) to respawn it")
             os.killpg(child.proc.pid, signal.SIGKILL)  # check_children respawns it (a stopped process too)
-            child.killed = child.proc.pid
-            self.stall.restarted(stall.node, now, START_TIMEOUT)
+            self.stall.killed(stall.node, now, START_TIMEOUT)
         else:
             self.failed = stall.report + ("; it has no respawns left" if self.args.respawn else "; stopping the run (--respawn would restart it)")
 
