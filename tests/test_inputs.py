@@ -9,7 +9,8 @@ import pytest
 
 from cbharl_agents import sweep
 from cbharl_cbr import casebase
-from cbharl_framework import inputs, params_files, render
+from cbharl_framework import inputs, params_files
+from cbharl_sim import render
 from cbharl_framework.inputs import YAML_1_1, YAML_1_2, YamlBounds, YamlError, parse_yaml
 
 pytestmark = pytest.mark.unit

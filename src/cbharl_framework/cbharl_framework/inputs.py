@@ -181,7 +181,7 @@ class _Frame:
 
 def _parser(data: bytes):
     if getattr(yaml, "__with_libyaml__", False):
-        from yaml._yaml import CParser
+        from yaml.cyaml import CParser  # libyaml's parser, as PyYAML exports it
 
         return CParser(data)
 
