@@ -9,9 +9,9 @@ from rosprobe import Probe
 
 from cbharl_framework.ros import graph
 
-pytestmark = pytest.mark.graph
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
-DEADLINE = 240.0  # [s] for the launched nodes to start and be discovered (a loaded two-core machine: start-up alone can take a minute)
+DEADLINE = 180.0  # [s] for the launched nodes to start and be discovered (a loaded two-core machine: start-up alone can take a minute)
 #: Every node has these; the picture leaves them out.
 EVERYWHERE_TOPICS = {"/rosout", "/parameter_events"}
 PARAMETER_SERVICES = {"describe_parameters", "get_parameter_types", "get_parameters", "get_type_description",
