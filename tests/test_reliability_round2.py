@@ -434,8 +434,9 @@ def test_a_params_file_a_node_refuses_stops_the_launcher_with_that_line(launch, 
     params.write_text(text)
     run = launch(tmp_path / "out", "--algorithm", "q", "--trials", "5", "--quiet", option, str(params), dom=domain(6))
     assert run.wait() == 2
-    matches = expected.match(run.lines[0]) if isinstance(expected, re.Pattern) else run.lines[0].startswith(expected)
-    assert len(run.lines) == 1 and matches, run.output
+    lines = program_lines(run.output)
+    matches = expected.match(lines[0]) if isinstance(expected, re.Pattern) else lines[0].startswith(expected)
+    assert len(lines) == 1 and matches, run.output
 
 
 def test_launcher_command_line_mistakes_are_one_line(tmp_path):

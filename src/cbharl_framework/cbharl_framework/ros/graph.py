@@ -136,6 +136,7 @@ def wiring(cases: bool = True) -> list[tuple[str, str, str]]:
     edges = [(sim, PUBLISHES, name) for name in (FIELD_STATE, TRIAL_RESULT, CLOCK, FIELD_MARKERS, DIAGNOSTICS)]
     edges += [(sim, SUBSCRIBES, TRIAL_RESULT)]  # another simulator's results: two graphs in one domain
     edges += [(sim, SERVES, f"{sim}/{name[2:]}") for name in (RESET_TRIAL, PAUSE, RESUME)]
+    edges += [("/launcher", SUBSCRIBES, DIAGNOSTICS)]  # its stall watch
     edges += [("/launcher", SUBSCRIBES, TRIAL_RESULT), ("/launcher", CALLS, f"{sim}/{PAUSE[2:]}"),
               ("/launcher", CALLS, f"{sim}/{RESUME[2:]}")]  # fmt: skip
     for robot in ATTACKER_NAMES:
