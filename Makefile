@@ -110,7 +110,7 @@ test-graph: setup
 RUN_TRIALS ?= 1000
 RUN_GRAPH ?= --compose --executor events
 run: setup
-	$(WSRUN) $(PY) -m cbharl_agents.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 $(RUN_GRAPH) --out results/cbhaql-seed1
+	$(WSRUN) $(PY) -m cbharl_bringup.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 $(RUN_GRAPH) --out results/cbhaql-seed1
 
 # Long reliability checks, not part of `make test` (nor CI): the graph in realtime for
 # SOAK_MINUTES (RSS growth, late ticks), then 20 learner kills; figures in docs/reliability.md.

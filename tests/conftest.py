@@ -31,7 +31,7 @@ from process_groups import stop_groups
 
 TIERS = ("unit", "graph")
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGES = ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents")  # the pure-Python packages (cbharl_msgs is built)
+PACKAGES = ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents", "cbharl_bringup")  # the pure-Python packages (cbharl_msgs is built)
 
 # Domain 0 is everyone's default; 1..101 keeps Fast DDS's ports in the valid range on Linux.
 # A random domain per run keeps parallel runs on this machine apart.

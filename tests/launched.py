@@ -2,7 +2,7 @@
 
 The launcher's output (stdout and stderr) is collected by a thread; the pids of the
 node processes it started come from its ``<out>/logs/pids.json``
-(:func:`cbharl_agents.ros.launch.started_pids`), not from its log lines.
+(:func:`cbharl_bringup.ros.launch.started_pids`), not from its log lines.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 
-from cbharl_agents.ros.launch import started_pids
+from cbharl_bringup.ros.launch import started_pids
 
 
 class LaunchedGraph:
@@ -22,7 +22,7 @@ class LaunchedGraph:
 
     def __init__(self, out: pathlib.Path | str, *args: str, env: dict | None = None) -> None:
         self.out = pathlib.Path(out)
-        argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--out", str(self.out), *args]
+        argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--no-progress", "--out", str(self.out), *args]
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, start_new_session=True, env=dict(os.environ if env is None else env))  # fmt: skip
         self.lines: list[str] = []

@@ -116,7 +116,7 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
     log_path = tmp_path / "launcher.log"
     with log_path.open("w") as log:
         launcher = subprocess.Popen(
-            [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--trials", "100000", "--compose",
+            [sys.executable, "-m", "cbharl_bringup.ros.launch", "--algorithm", "cbhaql", "--trials", "100000", "--compose",
              "--executor", "events", "--no-progress", "--quiet", "--out", str(tmp_path / "out"), "--foxglove", str(port)],
             stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
         )  # fmt: skip

@@ -43,7 +43,7 @@ def observed(probe: Probe, nodes: list[str]) -> set[tuple[str, str, str]]:
 def test_the_launched_graph_has_exactly_the_declared_publishers_subscribers_services_and_clients(spawn, tmp_path, algorithm):
     expected = set(graph.wiring(cases=algorithm == "cbhaql"))
     nodes = sorted({node for node, _, _ in expected})
-    spawn(sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--algorithm", algorithm, "--trials", "100000",
+    spawn(sys.executable, "-m", "cbharl_bringup.ros.launch", "--no-progress", "--algorithm", algorithm, "--trials", "100000",
           "--out", str(tmp_path / "run"))  # fmt: skip
     probe = Probe(f"wiring_probe_{algorithm}")
     try:

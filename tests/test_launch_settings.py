@@ -19,7 +19,7 @@ import pytest
 
 from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.learner import LearnerConfig
-from cbharl_agents.ros import launch
+from cbharl_bringup.ros import launch
 from cbharl_cbr.retrieval import RetrievalNodeSettings
 from cbharl_sim.config import SimConfig, SimulatorSettings
 from cbharl_framework.settings import describe, option_name
@@ -103,7 +103,7 @@ def test_run_json_records_the_values_the_nodes_ran_with(tmp_path):
     learner_params = tmp_path / "learner.yaml"
     learner_params.write_text("/**/attacker2/learner:\n  ros__parameters:\n    alpha: 0.5\n")
     out = tmp_path / "out"
-    argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "q", "--trials", "2", "--seed", "7", "--quiet",
+    argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--algorithm", "q", "--trials", "2", "--seed", "7", "--quiet",
             "--namespace", f"settings{os.getpid()}", "--out", str(out), "--sim-params", str(sim_params),
             "--learner-params", str(learner_params)]  # fmt: skip
     result = subprocess.run(argv, capture_output=True, text=True, timeout=240)

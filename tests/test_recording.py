@@ -62,7 +62,7 @@ TRIALS = 12  # whole trials the subscriber sees in the launcher's recorded run
 
 def start_launcher(tmp: pathlib.Path, *options: str) -> subprocess.Popen:
     """A CB-HAQL lockstep run of every node in one process, output in ``tmp/out``, what it says in ``tmp/launcher.log``."""
-    argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--seed", "3",
+    argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--seed", "3",
             "--compose", "--executor", "events", "--no-progress", "--quiet", "--out", str(tmp / "out"), *options]  # fmt: skip
     with (tmp / "launcher.log").open("w") as log:
         return subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)

@@ -32,7 +32,7 @@ def environ_after_exec(pid: int, module: str, deadline: float = 60.0) -> dict[st
 def test_a_users_discovery_range_reaches_every_node_the_launcher_starts(spawn, tmp_path, monkeypatch):
     # OFF: no discovery at all, so this stays on loopback too; the launcher then waits for a simulator it cannot see.
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "OFF")
-    launcher = spawn(sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--algorithm", "cbhaql", "--trials", "1",
+    launcher = spawn(sys.executable, "-m", "cbharl_bringup.ros.launch", "--no-progress", "--algorithm", "cbhaql", "--trials", "1",
                      "--out", str(tmp_path))  # fmt: skip
     started = [wait_for_line(launcher, re.compile(rf"started {name} \(pid (\d+)\)"), 120) for name in ("simulator", "retrieval")]
     pids = [int(re.search(r"pid (\d+)", line).group(1)) for line in started]

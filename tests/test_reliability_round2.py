@@ -28,7 +28,7 @@ from test_retrieval_node import ask, state_at_case
 
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
-from cbharl_agents.ros.launch import CSV_FIELDS
+from cbharl_bringup.ros.launch import CSV_FIELDS
 from cbharl_framework.ros import graph
 from cbharl_sim.ros.simulator_node import SIM_TIME_REFUSAL
 from cbharl_framework.ros.writers import ADVICE
@@ -448,7 +448,7 @@ def test_launcher_command_line_mistakes_are_one_line(tmp_path):
         (["--trials", "0"], "cbharl-launch: argument --trials: 0 is not allowed: expected an integer >= 1 and <= 10000000"),
     ]
     for args, expected in cases:
-        result = subprocess.run([sys.executable, "-m", "cbharl_agents.ros.launch", *args], capture_output=True, text=True, timeout=60)
+        result = subprocess.run([sys.executable, "-m", "cbharl_bringup.ros.launch", *args], capture_output=True, text=True, timeout=60)
         assert result.returncode == 2 and one_line(result).startswith(expected), (args, result.stderr)
 
 

@@ -18,7 +18,7 @@ from rosprobe import RETRIEVAL, LEARNER, node_argv, simulator_argv
 from test_reliability_round2 import launch, rows_of  # noqa: F401 - launch is a fixture
 
 from cbharl_agents import checkpoint
-from cbharl_agents.ros.launch import StallWatch
+from cbharl_bringup.ros.launch import StallWatch
 
 # The stalled-graph runs wait up to 180 s for their first checkpoints, then up to LAUNCH_TIMEOUT (240 s) for the run to end.
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
@@ -35,7 +35,7 @@ def read_only_folder(where):
         subprocess.run(["umount", "-l", str(where)], check=True)
 
 
-LAUNCHER = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "q", "--trials", "2", "--quiet"]
+LAUNCHER = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--algorithm", "q", "--trials", "2", "--quiet"]
 NODES = {"simulator": simulator_argv(), "retrieval": node_argv(RETRIEVAL), "learner": node_argv(LEARNER, "algorithm:=q")}
 
 

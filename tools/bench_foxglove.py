@@ -96,7 +96,7 @@ def run_once(variant: str, args, domain: int, folder: pathlib.Path) -> dict:
         options = ["--foxglove", str(port)]
     elif variant == "record":
         options = ["--record", str(out / "run.mcap")]
-    argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", args.algorithm, "--trials", str(args.trials),
+    argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--algorithm", args.algorithm, "--trials", str(args.trials),
             "--seed", str(args.seed), "--compose", "--executor", "events", "--quiet", "--out", str(out), *options]  # fmt: skip
     done, frames = threading.Event(), []
     thread = client_thread(port, done, frames) if variant == "foxglove+client" else None

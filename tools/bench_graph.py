@@ -248,7 +248,7 @@ def idle_cpu(executor: str, seconds: float, folder: Path, compose: bool = False)
 
 # ------------------------------------------------------------------ the graph
 def run_graph(seed: int, trials: int, out: Path, executor: str = "single", compose: bool = False) -> tuple[list[dict], float]:
-    argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--trials",
+    argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--algorithm", "cbhaql", "--mode", "lockstep", "--trials",
             str(trials), "--seed", str(seed), "--out", str(out), "--quiet", "--executor", executor]  # fmt: skip
     argv += ["--compose"] if compose else []
     proc = child(argv, text=True)

@@ -54,7 +54,7 @@ def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: t
                 timing.update({kv.key: kv.value for kv in status.values})
 
     with tempfile.TemporaryDirectory() as out:
-        argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--mode", "realtime", "--rate-hz", str(rate),
+        argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--mode", "realtime", "--rate-hz", str(rate),
                 "--trials", "10000000", "--algorithm", algorithm, *extra, "--executor", executor, "--quiet", "--no-progress",
                 "--out", out]  # fmt: skip
         launcher = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,

@@ -25,7 +25,7 @@ import re
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents"):
+for package in ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents", "cbharl_bringup"):
     sys.path.append(str(REPO / "src" / package))  # the source tree, unless the workspace provides the packages
 
 from cbharl_framework.files import atomic_write_text  # noqa: E402
@@ -40,7 +40,7 @@ TABLES = (
     ("cbharl_agents.learner:LearnerConfig", "learners-and-experiment.md"),
     ("cbharl_agents.agent:LearnerNodeSettings", "graph-and-launcher.md"),
     ("cbharl_agents.protocol:ExperimentConfig", "learners-and-experiment.md"),
-    ("cbharl_agents.ros.launch:LaunchSettings", "graph-and-launcher.md"),
+    ("cbharl_bringup.ros.launch:LaunchSettings", "graph-and-launcher.md"),
     ("cbharl_framework.node_settings:NodeSettings", "graph-and-launcher.md"),
     ("cbharl_sim.recording:RecorderSettings", "ros-tools.md"),
     ("cbharl_sim.live_view:FoxgloveSettings", "ros-tools.md"),

@@ -22,7 +22,6 @@ setup(
     entry_points={
         "console_scripts": [
             "learner = cbharl_agents.ros.learner_node:main",
-            "cbharl-launch = cbharl_agents.ros.launch:main",
             "cbharl-experiment = cbharl_agents.experiment_cli:main",
             "cbharl-sweep = cbharl_agents.sweep:main",
         ],

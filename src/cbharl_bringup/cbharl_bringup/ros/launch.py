@@ -2,7 +2,7 @@
 
     cbharl-launch --algorithm cbhaql --trials 300 [--mode lockstep|realtime] [--seed 0] [--out DIR]
                   [--namespace NS] [--respawn | --compose] [--checkpoint-every K] [--sim-params FILE] [--no-progress]
-    python -m cbharl_agents.ros.launch ...
+    python -m cbharl_bringup.ros.launch ...
 
 Every option is a field of :class:`LaunchSettings` (``--help`` lists them with their
 ranges); one that sets a node's setting takes that setting's default and range.
@@ -1288,7 +1288,7 @@ class Launcher:
         counts = collections.Counter(outcome_name(o) for o in self.outcomes)
         learner1, case = f"learner_{ROBOT_NAMES[0]}", a.algorithm in algorithms.GRAPH_CASES
         run = {
-            "command": [sys.executable, "-m", "cbharl_agents.ros.launch", *sys.argv[1:]],
+            "command": [sys.executable, "-m", "cbharl_bringup.ros.launch", *sys.argv[1:]],
             "algorithm": a.algorithm,
             "mode": a.mode,
             "seed": a.seed,
