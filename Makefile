@@ -38,6 +38,7 @@ GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/ma
 	src/cbharl_agents/cbharl_agents/protocol.py README.md \
 	src/cbharl_sim/cbharl_sim/vocabulary.py src/cbharl_framework/cbharl_framework/settings.py src/cbharl_sim/cbharl_sim/config.py \
 	src/cbharl_cbr/cbharl_cbr/retrieval.py src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py \
+	src/cbharl_bringup/cbharl_bringup/settings.py \
 	$(wildcard src/cbharl_agents/cbharl_agents/experiment*.py src/cbharl_agents/cbharl_agents/experiment/*.py) \
 	$(wildcard docs/*.md)
 

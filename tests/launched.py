@@ -2,7 +2,7 @@
 
 The launcher's output (stdout and stderr) is collected by a thread; the pids of the
 node processes it started come from its ``<out>/logs/pids.json``
-(:func:`cbharl_bringup.ros.launch.started_pids`), not from its log lines.
+(:func:`cbharl_bringup.supervision.started_pids`), not from its log lines.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import subprocess
 import sys
 import threading
 
-from cbharl_bringup.ros.launch import started_pids
+from cbharl_bringup.supervision import started_pids
 
 
 class LaunchedGraph:

@@ -10,7 +10,7 @@ import pytest
 
 pytestmark = pytest.mark.unit
 
-PACKAGES = ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents")
+PACKAGES = ("cbharl_framework", "cbharl_sim", "cbharl_cbr", "cbharl_agents", "cbharl_bringup")
 
 # Runs in a fresh interpreter: the test process itself has rclpy loaded.
 IMPORT_CORE = r"""
@@ -36,5 +36,8 @@ def test_core_modules_do_not_import_rclpy():
     result = subprocess.run([sys.executable, "-c", IMPORT_CORE, *PACKAGES], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert {"cbharl_sim.vocabulary", "cbharl_framework.ros_env", "cbharl_cbr", "cbharl_agents"} <= set(report["modules"])
+    # The launcher's parts that run processes and keep results are pure too (its graph monitor is in cbharl_bringup.ros).
+    launcher = {"cbharl_bringup.settings", "cbharl_bringup.supervision", "cbharl_bringup.respawn", "cbharl_bringup.stall",
+                "cbharl_bringup.results"}
+    assert {"cbharl_sim.vocabulary", "cbharl_framework.ros_env", "cbharl_cbr", "cbharl_agents", *launcher} <= set(report["modules"])
     assert report["rclpy"] == [], f"core modules imported {report['rclpy']}"

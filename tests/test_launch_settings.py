@@ -19,7 +19,8 @@ import pytest
 
 from cbharl_agents.agent import LearnerNodeSettings
 from cbharl_agents.learner import LearnerConfig
-from cbharl_bringup.ros import launch
+from cbharl_bringup import settings as launch_settings
+from cbharl_bringup.ros.launch import Launcher
 from cbharl_cbr.retrieval import RetrievalNodeSettings
 from cbharl_sim.config import SimConfig, SimulatorSettings
 from cbharl_framework.settings import describe, option_name
@@ -45,20 +46,20 @@ def spec_of(cls: type, name: str):
 
 
 def test_the_parser_has_exactly_the_settings_fields_as_options():
-    parser = launch.parser()
+    parser = launch_settings.parser()
     actions = {action.dest: action for action in parser._actions if action.dest != "help"}
-    specs = {spec.name: spec for spec in describe(launch.LaunchSettings)}
+    specs = {spec.name: spec for spec in describe(launch_settings.LaunchSettings)}
     assert set(actions) == set(specs)
     for name, spec in specs.items():
         action = actions[name]
         assert action.option_strings == [option_name(spec)], name
         assert action.default == (list(spec.default) if spec.type is tuple else spec.default), name
-    assert launch.parse_args([]) == launch.LaunchSettings()
+    assert launch_settings.parse_args([]) == launch_settings.LaunchSettings()
 
 
 @pytest.mark.parametrize("name", sorted(NODE_OPTIONS))
 def test_an_option_that_sets_a_node_setting_has_its_default_and_range(name):
-    ours = spec_of(launch.LaunchSettings, name)
+    ours = spec_of(launch_settings.LaunchSettings, name)
     for cls in NODE_OPTIONS[name]:
         theirs = spec_of(cls, name)
         assert (ours.type, ours.low, ours.high) == (theirs.type, theirs.low, theirs.high), cls.__name__
@@ -67,15 +68,15 @@ def test_an_option_that_sets_a_node_setting_has_its_default_and_range(name):
 
 
 def test_unset_options_stand_for_the_node_defaults_or_the_documented_rule(tmp_path):
-    lockstep = launch.resolved(launch.parse_args(["--out", str(tmp_path)]))
+    lockstep = launch_settings.resolved(launch_settings.parse_args(["--out", str(tmp_path)]))
     assert lockstep.markers_hz == 0.0 and lockstep.checkpoint_every == LearnerNodeSettings().checkpoint_every
-    realtime = launch.resolved(launch.parse_args(["--mode", "realtime", "--respawn"]))
-    assert realtime.markers_hz == SimulatorSettings().markers_hz and realtime.checkpoint_every == launch.RESPAWN_CHECKPOINT_EVERY
+    realtime = launch_settings.resolved(launch_settings.parse_args(["--mode", "realtime", "--respawn"]))
+    assert realtime.markers_hz == SimulatorSettings().markers_hz and realtime.checkpoint_every == launch_settings.RESPAWN_CHECKPOINT_EVERY
     assert realtime.out.endswith("results/cbhaql-seed0")
     # The launcher sets only what its options say: no simulator setting of its own (republish_period was one).
-    params = launch.Launcher(lockstep).specs()[0].params
+    params = Launcher(lockstep).specs()[0].params
     assert set(params) == {"executor", "mode", "seed", "session", "max_trials", "rate_hz", "markers_hz"}
-    composed = launch.Launcher(launch.resolved(launch.parse_args(["--compose", "--out", str(tmp_path)]))).specs()[0].params
+    composed = Launcher(launch_settings.resolved(launch_settings.parse_args(["--compose", "--out", str(tmp_path)]))).specs()[0].params
     assert set(composed) - set(params) == {"start_paused"} and composed["start_paused"] is True
 
 
@@ -92,7 +93,7 @@ def test_unset_options_stand_for_the_node_defaults_or_the_documented_rule(tmp_pa
 )
 def test_a_bad_value_stops_the_launcher_with_one_line(capsys, args, expected):
     with pytest.raises(SystemExit) as stop:
-        launch.parse_args(args)
+        launch_settings.parse_args(args)
     err = capsys.readouterr().err
     assert stop.value.code == 2 and len(err.splitlines()) == 1 and err.startswith(f"cbharl-launch: {expected}"), err
 
@@ -119,7 +120,7 @@ def test_run_json_records_the_values_the_nodes_ran_with(tmp_path):
     assert report["nodes"]["learner_attacker2"]["parameters"]["alpha"] == 0.5
     assert report["nodes"]["learner_attacker2"]["parameters"]["seed"] == 7
     assert config["retrieval"] is None and report["seed"] == 7
-    assert report["launch"] == dataclasses.asdict(launch.LaunchSettings(
+    assert report["launch"] == dataclasses.asdict(launch_settings.LaunchSettings(
         algorithm="q", trials=2, seed=7, quiet=True, no_progress=True, namespace=f"settings{os.getpid()}", out=str(out),
         sim_params=(str(sim_params),), learner_params=(str(learner_params),), markers_hz=0.0, checkpoint_every=0,
     )) | {"sim_params": [str(sim_params)], "learner_params": [str(learner_params)], "retrieval_params": []}  # fmt: skip

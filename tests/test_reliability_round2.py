@@ -28,7 +28,7 @@ from test_retrieval_node import ask, state_at_case
 
 from cbharl_agents import checkpoint
 from cbharl_agents.learner import LearnerConfig
-from cbharl_bringup.ros.launch import CSV_FIELDS
+from cbharl_bringup.results import CSV_FIELDS
 from cbharl_framework.ros import graph
 from cbharl_sim.ros.simulator_node import SIM_TIME_REFUSAL
 from cbharl_framework.ros.writers import ADVICE

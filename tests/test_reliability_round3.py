@@ -18,7 +18,7 @@ from rosprobe import RETRIEVAL, LEARNER, node_argv, simulator_argv
 from test_reliability_round2 import launch, rows_of  # noqa: F401 - launch is a fixture
 
 from cbharl_agents import checkpoint
-from cbharl_bringup.ros.launch import StallWatch
+from cbharl_bringup.stall import StallWatch
 
 # The stalled-graph runs wait up to 180 s for their first checkpoints, then up to LAUNCH_TIMEOUT (240 s) for the run to end.
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
@@ -164,7 +164,7 @@ def test_a_learner_whose_restart_did_not_end_the_simulators_wait_for_it_blames_t
     learner_attacker1 five times, each new learner unheard as the last, and the run failed. A wait that outlives a
     restart of the learner blames the other end, the simulator."""
     nodes = ["simulator", "learner_attacker1", "learner_attacker2"]
-    watch = StallWatch(STALL_TIME, 0.0, nodes)
+    watch = StallWatch(STALL_TIME, 0.0, nodes, {0: "learner_attacker1", 1: "learner_attacker2"})
     waiting_since = 0.0  # the simulator waits for attacker1's command from t = 0 on, and never ticks
 
     def heartbeats(start: int, end: int, unheard: str = "") -> None:
@@ -200,7 +200,7 @@ def test_what_a_killed_node_sent_before_it_ended_does_not_end_its_start_up_time(
     """Seen on a loaded machine: a learner SIGKILLed for a stall took seconds to end, its last heartbeat ended the grace
     of its restart, and it was reported quiet and killed a second time before its respawn."""
     nodes = ["simulator", "learner_attacker1", "learner_attacker2"]
-    watch = StallWatch(STALL_TIME, 0.0, nodes)
+    watch = StallWatch(STALL_TIME, 0.0, nodes, {0: "learner_attacker1", 1: "learner_attacker2"})
     watch.killed("learner_attacker2", 0.0, 60.0)
     watch.heard("learner_attacker2", 1.0)  # a heartbeat it sent before it ended, read late
     for t in range(1, 12):

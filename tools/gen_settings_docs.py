@@ -40,7 +40,7 @@ TABLES = (
     ("cbharl_agents.learner:LearnerConfig", "learners-and-experiment.md"),
     ("cbharl_agents.agent:LearnerNodeSettings", "graph-and-launcher.md"),
     ("cbharl_agents.protocol:ExperimentConfig", "learners-and-experiment.md"),
-    ("cbharl_bringup.ros.launch:LaunchSettings", "graph-and-launcher.md"),
+    ("cbharl_bringup.settings:LaunchSettings", "graph-and-launcher.md"),
     ("cbharl_framework.node_settings:NodeSettings", "graph-and-launcher.md"),
     ("cbharl_sim.recording:RecorderSettings", "ros-tools.md"),
     ("cbharl_sim.live_view:FoxgloveSettings", "ros-tools.md"),
