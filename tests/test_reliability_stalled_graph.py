@@ -15,7 +15,7 @@ import time
 import pytest
 from conftest import other_domain
 from rosprobe import RETRIEVAL, LEARNER, node_argv, simulator_argv
-from test_reliability_round2 import launch, rows_of  # noqa: F401 - launch is a fixture
+from test_reliability_startup_refusals import launch, rows_of  # noqa: F401 - launch is a fixture
 
 from cbharl_agents import checkpoint
 from cbharl_bringup.stall import StallWatch
