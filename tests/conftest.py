@@ -180,6 +180,34 @@ def spawn():
         proc.stdout.close()
 
 
+LAUNCH_TIMEOUT = 240.0  # [s] for a launcher run of the ``launch`` fixture to end (a busy two-core machine)
+
+
+@pytest.fixture
+def launch():
+    """``launch(out, *args, dom=D)``: a cbharl-launch run (seed 4, more ``args``) in ROS domain ``D`` (each test's runs
+    in domains of their own: :func:`other_domain`); ``run.wait()`` fails the test with its output if it has not ended
+    within LAUNCH_TIMEOUT. Teardown ends every run and its nodes, whatever happened."""
+    from launched import LaunchedGraph
+
+    class Launch(LaunchedGraph):
+        def wait(self, timeout: float = LAUNCH_TIMEOUT) -> int:
+            code = super().wait(timeout)
+            if code is None:
+                pytest.fail(f"the launcher did not end within {timeout:g} s; its output:\n{self.output}")
+            return code
+
+    runs: list[Launch] = []
+
+    def start(out, *args: str, dom: int) -> Launch:
+        runs.append(Launch(out, "--seed", "4", *args, env=dict(os.environ, ROS_DOMAIN_ID=str(dom))))
+        return runs[-1]
+
+    yield start
+    for run in runs:
+        run.end()
+
+
 @pytest.fixture(scope="session", autouse=True)
 def compiled_kernels():
     """Compile the numba kernels once, before any test starts node processes.

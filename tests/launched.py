@@ -7,6 +7,7 @@ node processes it started come from its ``<out>/logs/pids.json``
 
 from __future__ import annotations
 
+import csv
 import os
 import pathlib
 import signal
@@ -14,7 +15,12 @@ import subprocess
 import sys
 import threading
 
+from cbharl_bringup.results import CSV_FIELDS
 from cbharl_bringup.supervision import started_pids
+
+#: The columns of trials.csv that hold a learner's statistics of the trial (not the simulator's figures).
+STATS_COLUMNS = [name for name in CSV_FIELDS if name.endswith(("_attacker1", "_attacker2"))
+                 and not name.startswith(("return_", "decisions_"))]  # fmt: skip
 
 
 class LaunchedGraph:
@@ -32,6 +38,11 @@ class LaunchedGraph:
     def pids(self) -> dict[str, list[int]]:
         """Every node process the launcher has started so far, by node name, in order."""
         return started_pids(self.out)
+
+    def rows(self) -> list[dict]:
+        """The rows of the run's ``trials.csv``."""
+        with (self.out / "trials.csv").open() as rows:
+            return list(csv.DictReader(rows))
 
     @property
     def output(self) -> str:
