@@ -20,6 +20,7 @@ import sys
 import time
 
 from cbharl_bringup.status import RunStatus
+from cbharl_framework import ros_env
 from cbharl_framework.files import atomic_write_text
 
 SIGINT_GRACE = 5.0  # [s] after SIGINT, then SIGTERM: ros2 launch's sigterm_timeout; a learner's final save takes far less
@@ -127,6 +128,29 @@ class Supervisor:
         self.pids: dict[str, list[int]] = {}  # spec name -> the pid of each start (<out>/logs/pids.json)
         self.pids_unwritten = False  # a write of pids.json failed (warned once)
         self.stopping = False
+
+    def prepare(self) -> str | None:
+        """Make the output folders and the nodes' environment, before anything starts: None, or the one line of a
+        refusal (a folder that cannot be made or written, a bad ROS environment, the workspace not built)."""
+        try:
+            (self.out / "logs").mkdir(parents=True, exist_ok=True)
+            (self.out / "checkpoints").mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            return f"--out {self.out}: cannot create it ({err.strerror or err})"
+        for folder in (self.out, self.out / "logs", self.out / "checkpoints"):
+            problem = ros_env.unwritable(folder)
+            if problem:  # a run whose learning or results cannot be saved is not started
+                return f"--out: {problem}"
+        ros_env.apply_defaults(os.environ)
+        try:
+            ros_env.check_environment(os.environ)  # the launcher's own rclpy; its nodes check theirs
+            env = ros_env.workspace_environ()
+        except (ros_env.EnvironmentProblem, ros_env.WorkspaceError) as err:
+            return str(err)
+        self.env = env | {"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0", "ROS_LOG_DIR": str(self.out / "logs" / "ros")}
+        for stale in [*(self.out / "checkpoints").glob("*.ckpt"), *(self.out / "logs").glob("*.log")]:
+            stale.unlink()  # a new run: the learners start fresh
+        return None
 
     def ros_args(self, spec: NodeSpec) -> list[str]:
         """Node ``spec``'s ``--ros-args`` (its params file written first)."""

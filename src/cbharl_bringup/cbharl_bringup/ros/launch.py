@@ -48,7 +48,6 @@ graph monitor (:mod:`cbharl_bringup.ros.monitor`) and the results (:mod:`cbharl_
 from __future__ import annotations
 
 import datetime
-import os
 import pathlib
 import signal
 import sys
@@ -61,7 +60,6 @@ from cbharl_bringup.settings import LaunchSettings, parse_args, resolved
 from cbharl_bringup.stall import StallWatch
 from cbharl_bringup.status import RunStatus
 from cbharl_bringup.supervision import NodeSpec, Supervisor
-from cbharl_framework import ros_env
 from cbharl_framework.files import git_commit
 from cbharl_framework.ros import container
 
@@ -69,7 +67,9 @@ MODULE = "cbharl_bringup.ros.launch"  # python -m MODULE: the command line run.j
 # [s] after the last trial result, for the learners' last statistics: they come within a tick of it, but a loaded
 # machine delays them; a run does not wait for ever for a learner that died on its last trial.
 STATS_TIMEOUT = 10.0
-DISCOVERY_SETTLE = 0.5  # [s] the simulator stays paused this long after every node is seen: their first messages match
+# [s] once every node is seen, the simulator stays paused this long more: a publisher sees a subscription later than the
+# subscription sees the publisher, and the first messages must not go out before both ends match.
+DISCOVERY_SETTLE = 0.5
 
 
 class Launcher:
@@ -250,35 +250,11 @@ class Launcher:
         self.ended = time.monotonic()
         return 0
 
-    def prepare(self) -> int | None:
-        """The output folders and the environment, checked before anything starts: None, or the exit code (2) of a refusal."""
-        try:
-            (self.out / "logs").mkdir(parents=True, exist_ok=True)
-            (self.out / "checkpoints").mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            print(f"cbharl-launch: --out {self.out}: cannot create it ({err.strerror or err})", file=sys.stderr)
-            return 2
-        for folder in (self.out, self.out / "logs", self.out / "checkpoints"):
-            problem = ros_env.unwritable(folder)
-            if problem:  # a run whose learning or results cannot be saved is not started
-                print(f"cbharl-launch: --out: {problem}", file=sys.stderr)
-                return 2
-        ros_env.apply_defaults(os.environ)
-        try:
-            ros_env.check_environment(os.environ)  # the launcher's own rclpy; its nodes check theirs
-            env = ros_env.workspace_environ()
-        except (ros_env.EnvironmentProblem, ros_env.WorkspaceError) as err:
-            print(f"cbharl-launch: {err}", file=sys.stderr)
-            return 2
-        self.processes.env = env | {"PYTHONUNBUFFERED": "1", "RCUTILS_COLORIZED_OUTPUT": "0", "ROS_LOG_DIR": str(self.out / "logs" / "ros")}
-        for stale in [*(self.out / "checkpoints").glob("*.ckpt"), *(self.out / "logs").glob("*.log")]:
-            stale.unlink()  # a new run: the learners start fresh
-        return None
-
     def run(self) -> int:
-        refusal = self.prepare()
+        refusal = self.processes.prepare()
         if refusal is not None:
-            return refusal
+            print(f"cbharl-launch: {refusal}", file=sys.stderr)
+            return 2
         signal.signal(signal.SIGINT, self.on_signal)
         signal.signal(signal.SIGTERM, self.on_signal)
         from cbharl_bringup.ros.monitor import GraphMonitor  # the workspace's messages, once its environment is checked
