@@ -70,6 +70,7 @@ STATS_TIMEOUT = 10.0
 # [s] once every node is seen, the simulator stays paused this long more: a publisher sees a subscription later than the
 # subscription sees the publisher, and the first messages must not go out before both ends match.
 DISCOVERY_SETTLE = 0.5
+PROGRESS_REFRESH = 0.5  # [s] the progress line is redrawn at most this often: a lockstep run ends trials far faster
 
 
 class Launcher:
@@ -231,7 +232,7 @@ class Launcher:
             from tqdm import tqdm
 
             self.status.bar = tqdm(total=a.trials, unit="trial", desc=f"{a.algorithm} {a.mode}", dynamic_ncols=True,
-                                   mininterval=0.5, file=sys.stderr)  # fmt: skip
+                                   mininterval=PROGRESS_REFRESH, file=sys.stderr)  # fmt: skip
         last_result = None
         while not self.status.interrupted:
             monitor.spin()

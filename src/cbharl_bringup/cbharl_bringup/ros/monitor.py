@@ -36,7 +36,7 @@ from cbharl_sim.vocabulary import N_ATTACKERS, ROBOT_NAMES
 # announces itself to every peer every 3 s (leaseDuration_announcementperiod), so after 3.5 s each has been
 # heard at least once, even one whose answer to this launcher's first announcements came late or was lost.
 DISCOVERY_WAIT = 3.5
-DISCOVERY_QUIET = 0.5  # [s] ... and then until no new one has been seen for this long
+DISCOVERY_QUIET = 0.5  # [s] ... and then until no new one has been seen for this long (a loaded domain's announcements come in bursts)
 DISCOVERY_WAIT_MAX = 6.0  # [s] ... but at most this long: a busy domain keeps announcing, the run must start
 NAMES_CHECK_PERIOD = 0.25  # [s] until the first trial: another graph's nodes are looked for this often (a graph query is cheap)
 PARAMETERS_TIMEOUT = 10.0  # [s] for the nodes to tell their parameters, before the first trial: else run.json has the launcher's
