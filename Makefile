@@ -38,6 +38,7 @@ GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/ma
 	src/cbharl_agents/cbharl_agents/protocol.py README.md \
 	src/cbharl_sim/cbharl_sim/vocabulary.py src/cbharl_framework/cbharl_framework/settings.py src/cbharl_sim/cbharl_sim/config.py \
 	src/cbharl_cbr/cbharl_cbr/retrieval.py src/cbharl_agents/cbharl_agents/agent.py src/cbharl_agents/cbharl_agents/learner.py \
+	src/cbharl_bringup/cbharl_bringup/settings.py \
 	$(wildcard src/cbharl_agents/cbharl_agents/experiment*.py src/cbharl_agents/cbharl_agents/experiment/*.py) \
 	$(wildcard docs/*.md)
 
@@ -110,7 +111,7 @@ test-graph: setup
 RUN_TRIALS ?= 1000
 RUN_GRAPH ?= --compose --executor events
 run: setup
-	$(WSRUN) $(PY) -m cbharl_agents.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 $(RUN_GRAPH) --out results/cbhaql-seed1
+	$(WSRUN) $(PY) -m cbharl_bringup.ros.launch --algorithm cbhaql --mode lockstep --trials $(RUN_TRIALS) --seed 1 $(RUN_GRAPH) --out results/cbhaql-seed1
 
 # Long reliability checks, not part of `make test` (nor CI): the graph in realtime for
 # SOAK_MINUTES (RSS growth, late ticks), then 20 learner kills; figures in docs/reliability.md.

@@ -2,11 +2,12 @@
 
 The launcher's output (stdout and stderr) is collected by a thread; the pids of the
 node processes it started come from its ``<out>/logs/pids.json``
-(:func:`cbharl_agents.ros.launch.started_pids`), not from its log lines.
+(:func:`cbharl_bringup.supervision.started_pids`), not from its log lines.
 """
 
 from __future__ import annotations
 
+import csv
 import os
 import pathlib
 import signal
@@ -14,7 +15,12 @@ import subprocess
 import sys
 import threading
 
-from cbharl_agents.ros.launch import started_pids
+from cbharl_bringup.results import CSV_FIELDS
+from cbharl_bringup.supervision import started_pids
+
+#: The columns of trials.csv that hold a learner's statistics of the trial (not the simulator's figures).
+STATS_COLUMNS = [name for name in CSV_FIELDS if name.endswith(("_attacker1", "_attacker2"))
+                 and not name.startswith(("return_", "decisions_"))]  # fmt: skip
 
 
 class LaunchedGraph:
@@ -22,7 +28,7 @@ class LaunchedGraph:
 
     def __init__(self, out: pathlib.Path | str, *args: str, env: dict | None = None) -> None:
         self.out = pathlib.Path(out)
-        argv = [sys.executable, "-m", "cbharl_agents.ros.launch", "--no-progress", "--out", str(self.out), *args]
+        argv = [sys.executable, "-m", "cbharl_bringup.ros.launch", "--no-progress", "--out", str(self.out), *args]
         self.proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                      text=True, start_new_session=True, env=dict(os.environ if env is None else env))  # fmt: skip
         self.lines: list[str] = []
@@ -32,6 +38,11 @@ class LaunchedGraph:
     def pids(self) -> dict[str, list[int]]:
         """Every node process the launcher has started so far, by node name, in order."""
         return started_pids(self.out)
+
+    def rows(self) -> list[dict]:
+        """The rows of the run's ``trials.csv``."""
+        with (self.out / "trials.csv").open() as rows:
+            return list(csv.DictReader(rows))
 
     @property
     def output(self) -> str:
