@@ -9,9 +9,10 @@ import os
 import numpy as np
 import pytest
 
-from cbharl_cbr import casebase
-from cbharl_cbr.casebase import CaseFileError, expand, half_turn, load_case_base, load_case_file, mirror_y
+from cbharl_cbr import case_schema, casebase
+from cbharl_cbr.casebase import CaseFileError, load_case_base, load_case_file
 from cbharl_cbr.cases import CaseBase
+from cbharl_cbr.symmetry import expand, half_turn, mirror_y
 from cbharl_sim.config import FIELD
 from cbharl_sim.vocabulary import MIRRORED_ACTION, Action
 
@@ -286,9 +287,9 @@ def test_a_file_with_aliases_is_refused_before_anything_expands(tmp_path):
 def test_an_error_message_quotes_only_what_it_prints_of_a_value():
     endless: list = [1]
     endless.append(endless)  # a value without end: only the first 60 characters can be built
-    shown = casebase._show({"ball": endless})
+    shown = case_schema._show({"ball": endless})
     assert shown == "{ball: " + "[1, " * 12 + "[1..." and len(shown) == 60
-    assert casebase._show([0.2, 1.25]) == "[0.2, 1.25]" and casebase._show("x" * 100) == "'" + "x" * 56 + "..."
+    assert case_schema._show([0.2, 1.25]) == "[0.2, 1.25]" and case_schema._show("x" * 100) == "'" + "x" * 56 + "..."
 
 
 def test_an_error_message_stays_small_whatever_the_file_holds(tmp_path):
@@ -305,7 +306,7 @@ def test_an_error_message_stays_small_whatever_the_file_holds(tmp_path):
         with pytest.raises(CaseFileError) as caught:
             load_case_file(path)
         errors = caught.value.errors
-        assert len(errors) <= casebase.MAX_ERRORS + 1 and all(len(e) < 500 for e in errors), (kind, len(errors), max(map(len, errors)))
+        assert len(errors) <= case_schema.MAX_ERRORS + 1 and all(len(e) < 500 for e in errors), (kind, len(errors), max(map(len, errors)))
 
 
 def test_a_case_file_that_is_not_a_regular_file_is_refused_without_reading_it(tmp_path):

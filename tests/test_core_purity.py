@@ -36,5 +36,7 @@ def test_core_modules_do_not_import_rclpy():
     result = subprocess.run([sys.executable, "-c", IMPORT_CORE, *PACKAGES], capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     report = json.loads(result.stdout)
-    assert {"cbharl_sim.vocabulary", "cbharl_framework.ros_env", "cbharl_cbr", "cbharl_agents"} <= set(report["modules"])
+    expected = {"cbharl_sim.vocabulary", "cbharl_framework.ros_env", "cbharl_cbr", "cbharl_agents", "cbharl_cbr.casebase",
+                "cbharl_cbr.case_schema", "cbharl_cbr.symmetry"}  # fmt: skip
+    assert expected <= set(report["modules"])
     assert report["rclpy"] == [], f"core modules imported {report['rclpy']}"

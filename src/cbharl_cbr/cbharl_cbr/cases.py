@@ -8,7 +8,8 @@ the ball along (for the free-path test), an id, a description and the attack
 direction. Roles are ``0`` and ``1`` (named ``a`` and ``b`` in the case file,
 :data:`ROLE_NAMES`); which attacker plays which role is decided at retrieval
 (the cheapest assignment). :mod:`cbharl_cbr.casebase` loads the case file into
-this form and adds the symmetric images.
+this form (checked by :mod:`cbharl_cbr.case_schema`) and adds the symmetric
+images (:mod:`cbharl_cbr.symmetry`); :func:`concatenate` joins case bases.
 
 Pure Python + numpy.
 """
@@ -16,6 +17,7 @@ Pure Python + numpy.
 from __future__ import annotations
 
 import dataclasses
+from typing import Iterable
 
 import numpy as np
 
@@ -45,3 +47,34 @@ class CaseBase:
 
     def index(self, case_id: str) -> int:
         return self.ids.index(case_id)
+
+
+def read_only(array: np.ndarray) -> np.ndarray:
+    """``array``, made read-only in place: a loaded case base is shared by every retrieval and must not change."""
+    array.flags.writeable = False
+    return array
+
+
+def concatenate(bases: Iterable[CaseBase]) -> CaseBase:
+    """One case base holding the cases of ``bases`` in order (ball paths padded to the longest)."""
+    bases = list(bases)
+    width = max(b.ball_path.shape[1] for b in bases)
+
+    def pad(b: CaseBase) -> np.ndarray:
+        last = b.ball_path[:, -1:, :]
+        return np.concatenate([b.ball_path, np.repeat(last, width - b.ball_path.shape[1], axis=1)], axis=1)
+
+    stack = lambda name: read_only(np.concatenate([np.asarray(getattr(b, name)) for b in bases]))  # noqa: E731
+    return CaseBase(
+        ids=sum((b.ids for b in bases), ()),
+        descriptions=sum((b.descriptions for b in bases), ()),
+        attack_direction=stack("attack_direction"),
+        ball=stack("ball"),
+        roles=stack("roles"),
+        opponents=stack("opponents"),
+        ball_scope=stack("ball_scope"),
+        opponent_scope=stack("opponent_scope"),
+        ball_path=read_only(np.concatenate([pad(b) for b in bases])),
+        ball_path_length=stack("ball_path_length"),
+        sequences=sum((b.sequences for b in bases), ()),
+    )

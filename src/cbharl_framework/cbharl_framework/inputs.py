@@ -18,7 +18,9 @@ Two schemas: :data:`YAML_1_1` (PyYAML's safe loader's reading: rcl's params file
 the other inputs) and :data:`YAML_1_2` (the 1.2 core schema, for case files: ``1e308``
 is a number and ``1:20`` a string, where YAML 1.1 reads a string and a base-60 integer).
 Every error is a :class:`YamlError` (an :class:`InputFileError`), one line naming the
-file, the line and column, and what is wrong.
+file, the line and column, and what is wrong. Read with ``lines=True``, mappings and
+sequences keep the lines of their entries, so that a checker can name the line of a
+field (:func:`line_of`).
 
 Pure Python + PyYAML.
 """
@@ -106,6 +108,20 @@ class LinedList(list):
     def __init__(self, line: int) -> None:
         super().__init__()
         self.line, self.lines = line, []
+
+
+def line_of(doc: Any, field: str) -> int:
+    """The line of ``field`` (keys joined by ``.``, indices in brackets: ``a.b[2]``) inside ``doc``, a document read
+    with ``lines=True``, followed as deep as the document holds it (the line of the deepest part found)."""
+    line = getattr(doc, "line", 0)
+    for part in re.findall(r"[^.\[\]]+|\[\d+\]", field):
+        if isinstance(doc, LinedDict) and part in doc:
+            line, doc = doc.lines[part], doc[part]
+        elif isinstance(doc, LinedList) and part.startswith("[") and int(part[1:-1]) < len(doc):
+            line, doc = doc.lines[int(part[1:-1])], doc[int(part[1:-1])]
+        else:
+            break
+    return line
 
 
 # ------------------------------------------------------------------ scalars
