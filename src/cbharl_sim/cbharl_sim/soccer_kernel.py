@@ -107,6 +107,24 @@ def _inside(x, y, region, margin):
 
 
 @njit
+def _give_way(pos, i, mover, other):
+    """Move robot ``mover`` of field ``i`` straight away from robot ``other`` until they just touch, if they overlap."""
+    dx, dy = pos[i, mover, 0] - pos[i, other, 0], pos[i, mover, 1] - pos[i, other, 1]
+    dist = math.hypot(dx, dy)
+    if dist < ROBOT_GAP:
+        nx, ny = (dx / dist, dy / dist) if dist > 1e-9 else (1.0, 0.0)
+        pos[i, mover, 0] += nx * (ROBOT_GAP - dist)
+        pos[i, mover, 1] += ny * (ROBOT_GAP - dist)
+
+
+@njit
+def _keep_attackers_on_carpet(pos, i):
+    for r in (0, 1):
+        pos[i, r, 0] = min(max(pos[i, r, 0], -CARPET_X), CARPET_X)
+        pos[i, r, 1] = min(max(pos[i, r, 1], -CARPET_Y), CARPET_Y)
+
+
+@njit
 def _separate(pos, i, p, d):
     """Push overlapping robots of field ``i`` apart, keeping each where it may stand.
 
@@ -118,23 +136,11 @@ def _separate(pos, i, p, d):
     for _ in range(3):
         for o in range(first, 4):
             for r in (0, 1):
-                dx, dy = pos[i, r, 0] - pos[i, o, 0], pos[i, r, 1] - pos[i, o, 1]
-                dist = math.hypot(dx, dy)
-                if dist < ROBOT_GAP:
-                    nx, ny = (dx / dist, dy / dist) if dist > 1e-9 else (1.0, 0.0)
-                    pos[i, r, 0] += nx * (ROBOT_GAP - dist)
-                    pos[i, r, 1] += ny * (ROBOT_GAP - dist)
-        for r in (0, 1):
-            pos[i, r, 0] = min(max(pos[i, r, 0], -CARPET_X), CARPET_X)
-            pos[i, r, 1] = min(max(pos[i, r, 1], -CARPET_Y), CARPET_Y)
+                _give_way(pos, i, r, o)
+        _keep_attackers_on_carpet(pos, i)
         for o in range(first, 4):
             for r in (0, 1):
-                dx, dy = pos[i, o, 0] - pos[i, r, 0], pos[i, o, 1] - pos[i, r, 1]
-                dist = math.hypot(dx, dy)
-                if dist < ROBOT_GAP:
-                    nx, ny = (dx / dist, dy / dist) if dist > 1e-9 else (1.0, 0.0)
-                    pos[i, o, 0] += nx * (ROBOT_GAP - dist)
-                    pos[i, o, 1] += ny * (ROBOT_GAP - dist)
+                _give_way(pos, i, o, r)
             reg = home_region(p, d, o)
             pos[i, o, 0] = min(max(pos[i, o, 0], reg[0]), reg[2])
             pos[i, o, 1] = min(max(pos[i, o, 1], reg[1]), reg[3])
@@ -153,9 +159,7 @@ def _separate(pos, i, p, d):
             pos[i, 0, 1] -= share * ny * overlap
             pos[i, 1, 0] += (1 - share) * nx * overlap
             pos[i, 1, 1] += (1 - share) * ny * overlap
-        for r in (0, 1):
-            pos[i, r, 0] = min(max(pos[i, r, 0], -CARPET_X), CARPET_X)
-            pos[i, r, 1] = min(max(pos[i, r, 1], -CARPET_Y), CARPET_Y)
+        _keep_attackers_on_carpet(pos, i)
 
 
 @njit
