@@ -237,47 +237,34 @@ class SimulatorNode(Node):
             return f"refused: max_trials ({limit}) trials are played; raise max_trials first for another trial"
         return None
 
-    def _refused_when_played_out(self, response) -> bool:
-        """Fill ``response`` with the refusal and say True if max_trials are played (no tick comes to honour it)."""
+    def _queue(self, request: tuple, message: str, response):
+        """Queue ``request`` for the next tick and answer ``message``; refused if max_trials are played (no tick comes)."""
         refusal = self._played_out()
         if refusal:
             response.success, response.message = False, refusal
-        return refusal is not None
+            return response
+        self._requests.append(request)
+        response.success, response.message = True, message
+        if self._lockstep:
+            self._wake()
+        return response
 
     def _on_reset(self, request: ResetTrial.Request, response: ResetTrial.Response) -> ResetTrial.Response:
-        if self._refused_when_played_out(response):
-            return response
-        if request.use_seed:
+        if request.use_seed and self._played_out() is None:  # played out: the refusal says why, not the seed
             try:
                 check_run_seed(request.seed)
             except ValueError as err:
                 response.success, response.message = False, f"refused: {err}"
                 return response
-        self._requests.append(("reset", request.seed if request.use_seed else None))
-        response.success = True
-        response.message = "the next tick starts a new trial" + (f" with seed {request.seed}" if request.use_seed else "")
-        self._post()
-        return response
+        seeded = f" with seed {request.seed}" if request.use_seed else ""
+        return self._queue(("reset", request.seed if request.use_seed else None), "the next tick starts a new trial" + seeded,
+                           response)  # fmt: skip
 
     def _on_pause(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self._refused_when_played_out(response):
-            return response
-        self._requests.append(("pause", True))
-        response.success, response.message = True, "pausing at the next tick"
-        self._post()
-        return response
+        return self._queue(("pause", True), "pausing at the next tick", response)
 
     def _on_resume(self, _request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        if self._refused_when_played_out(response):
-            return response
-        self._requests.append(("pause", False))
-        response.success, response.message = True, "resuming at the next tick"
-        self._post()
-        return response
-
-    def _post(self) -> None:
-        if self._lockstep:
-            self._wake()
+        return self._queue(("pause", False), "resuming at the next tick", response)
 
     def _wake(self) -> None:
         """Lockstep: run :meth:`_pump` soon, once however often this is called before it runs."""
