@@ -23,7 +23,6 @@ import asyncio
 import base64
 import json
 import math
-import os
 import signal
 import socket
 import struct
@@ -42,6 +41,7 @@ from websockets.asyncio.client import connect
 from cbharl_sim.live_view import SCENE_TOPIC
 from cbharl_framework.ros import graph
 from cbharl_sim.vocabulary import ROBOT_NAMES
+from process_groups import stop_groups
 from rosprobe import Probe
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
@@ -145,13 +145,7 @@ def test_foxglove_shows_the_field_as_the_simulator_plays_it(tmp_path):
         stop.set()
         spinner.join()
         probe.close()
-        if launcher.poll() is None:
-            os.killpg(launcher.pid, signal.SIGINT)
-        try:
-            launcher.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(launcher.pid, signal.SIGKILL)
-            launcher.wait()
+        stop_groups([launcher], signal.SIGINT, 60.0)
     assert subprotocol in SUBPROTOCOLS
     assert {c.ip for c in listening} == {"127.0.0.1"}, f"the server listens on {listening}"
     assert channels[graph.FIELD_STATE]["encoding"] == "cdr" and channels[graph.FIELD_STATE]["schemaEncoding"] == "ros2msg"

@@ -47,6 +47,7 @@ from std_srvs.srv import Trigger
 from cbharl_sim.recording import DEFINITION_SEPARATOR, PROVISIONAL_END
 from cbharl_framework.ros import graph
 from cbharl_sim.ros.topics import message_class, tap_qos
+from process_groups import stop_groups
 from rosprobe import Probe
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
@@ -99,17 +100,6 @@ class Subscriber:
             self.probe.spin_for(quiet)
             if sum(len(messages) for messages in self.received.values()) == before:
                 return
-
-
-def stop(proc: subprocess.Popen) -> None:
-    """Ctrl-C to ``proc``'s process group, as a user stops a run; SIGKILL if it has not ended within TIMEOUT."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGINT)
-    try:
-        proc.wait(timeout=TIMEOUT)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
 
 
 def read_recording(path: pathlib.Path):
@@ -190,7 +180,7 @@ def launcher_recording(tmp_path_factory):
         assert proc.poll() is None, f"the launcher ended before the subscriber saw the trials: {(tmp / 'launcher.log').read_text()}"
         assert subscriber.probe.call(Trigger, "/simulator/pause", Trigger.Request(), resend_every=2.0).success
         subscriber.spin_until_quiet()
-        stop(proc)
+        stop_groups([proc], signal.SIGINT, TIMEOUT)
         subscriber.spin_while(lambda: proc.poll() is None)
     finally:
         if proc.poll() is None:
@@ -275,7 +265,7 @@ def test_a_killed_recorder_leaves_a_file_that_reads_whole(tmp_path):
         if recorder.poll() is None:
             os.killpg(recorder.pid, signal.SIGKILL)
             recorder.wait()
-        stop(launcher)
+        stop_groups([launcher], signal.SIGINT, TIMEOUT)
         subscriber.probe.close()
     assert path.read_bytes().endswith(PROVISIONAL_END), "the file ends where its last complete chunk does"
     recorded, _ = read_recording(path)
@@ -312,7 +302,7 @@ def test_a_recorder_whose_writes_fail_stops_with_one_line_and_keeps_its_chunks(t
         if recorder.poll() is None:
             os.killpg(recorder.pid, signal.SIGKILL)
             recorder.wait()
-        stop(launcher)
+        stop_groups([launcher], signal.SIGINT, TIMEOUT)
     err = (tmp_path / "recorder.log").read_text()
     lines = [line for line in err.splitlines() if line.startswith("recorder:")]
     assert recorder.returncode == 2, err

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pathlib
 import signal
 import subprocess
 import sys
@@ -27,6 +28,9 @@ import tempfile
 import time
 
 import numpy as np
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+from process_groups import stop_groups  # noqa: E402  (the tests' stopper of a process group)
 
 TARGET_JITTER_P99 = 0.002  # [s] at 20 Hz
 SETTLE = 3.0  # [s] after the first state: start-up and the first trial's reset are not timed
@@ -82,12 +86,7 @@ def measure(rate: float, seconds: float, executor: str, algorithm: str, extra: t
         finally:
             spinner.shutdown()
             node.destroy_node()
-            os.killpg(launcher.pid, signal.SIGINT)
-            try:
-                launcher.wait(timeout=60)
-            except subprocess.TimeoutExpired:
-                os.killpg(launcher.pid, signal.SIGKILL)
-                launcher.wait()
+            stop_groups([launcher], signal.SIGINT, 60.0)
     intervals = np.diff(timed)
     return {"rate": rate, "intervals": intervals, "jitter": np.abs(intervals - 1.0 / rate), "timing": timing_at_end}
 
