@@ -210,8 +210,9 @@ def _parser(data: bytes):
     return _Parser(data)
 
 
-def _show_key(key: Any) -> str:
-    text = repr(key)
+def short_repr(value: Any) -> str:
+    """``repr(value)`` cut at 60 characters, to quote a value of an input in an error message."""
+    text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
@@ -240,9 +241,9 @@ def _build(parser, name: str, bounds: YamlBounds, schema: str, lines: bool, firs
             try:
                 duplicate = value in frame.value
             except TypeError:
-                fail(f"unusable key {_show_key(value)} (a key must be a scalar)", mark)
+                fail(f"unusable key {short_repr(value)} (a key must be a scalar)", mark)
             if duplicate:
-                raise YamlError(name, f"key {_show_key(value)} is given twice", mark.line + 1, mark.column + 1,
+                raise YamlError(name, f"key {short_repr(value)} is given twice", mark.line + 1, mark.column + 1,
                                 "while reading a mapping", frame.mark.line + 1, "content")  # fmt: skip
             if len(frame.value) >= bounds.items:
                 fail(f"a mapping of more than {bounds.items:,} entries, the most one may hold", mark, "bound")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import re
 
-from cbharl_framework.inputs import InputFileError, read_yaml
+from cbharl_framework.inputs import InputFileError, read_yaml, short_repr
 
 PARAMETERS_KEY = "ros__parameters"
 
@@ -43,22 +43,17 @@ def params_file_sections(path: str | os.PathLike) -> list[str]:
     while pending:
         key, value = pending.pop(0)
         if not isinstance(value, dict) or not value:
-            raise ParamsFileError(f"{name}: {key} = {_show(value)} is not allowed: expected a mapping holding "
+            raise ParamsFileError(f"{name}: {key} = {short_repr(value)} is not allowed: expected a mapping holding "
                                   f"{PARAMETERS_KEY} (a mapping of parameter names to values)")  # fmt: skip
         for sub, inner in value.items():
             if sub == PARAMETERS_KEY:
                 if not isinstance(inner, dict):
-                    raise ParamsFileError(f"{name}: {key}.{PARAMETERS_KEY} = {_show(inner)} is not allowed: "
+                    raise ParamsFileError(f"{name}: {key}.{PARAMETERS_KEY} = {short_repr(inner)} is not allowed: "
                                           "expected a mapping of parameter names to values")  # fmt: skip
                 sections.append(key)
             else:
                 pending.append((f"{key.rstrip('/')}/{sub}", inner))
     return sections
-
-
-def _show(value) -> str:
-    text = repr(value)
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def applies(section: str, node_fqn: str) -> bool:
