@@ -39,5 +39,6 @@ def test_core_modules_do_not_import_rclpy():
     # The launcher's parts that run processes and keep results are pure too (its graph monitor is in cbharl_bringup.ros).
     launcher = {"cbharl_bringup.settings", "cbharl_bringup.supervision", "cbharl_bringup.respawn", "cbharl_bringup.stall",
                 "cbharl_bringup.results"}
-    assert {"cbharl_sim.vocabulary", "cbharl_framework.ros_env", "cbharl_cbr", "cbharl_agents", *launcher} <= set(report["modules"])
+    cases = {"cbharl_cbr.casebase", "cbharl_cbr.case_schema", "cbharl_cbr.symmetry"}
+    assert {"cbharl_sim.vocabulary", "cbharl_framework.ros_env", "cbharl_cbr", "cbharl_agents", *launcher, *cases} <= set(report["modules"])
     assert report["rclpy"] == [], f"core modules imported {report['rclpy']}"

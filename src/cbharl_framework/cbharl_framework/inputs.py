@@ -18,7 +18,9 @@ Two schemas: :data:`YAML_1_1` (PyYAML's safe loader's reading: rcl's params file
 the other inputs) and :data:`YAML_1_2` (the 1.2 core schema, for case files: ``1e308``
 is a number and ``1:20`` a string, where YAML 1.1 reads a string and a base-60 integer).
 Every error is a :class:`YamlError` (an :class:`InputFileError`), one line naming the
-file, the line and column, and what is wrong.
+file, the line and column, and what is wrong. Read with ``lines=True``, mappings and
+sequences keep the lines of their entries, so that a checker can name the line of a
+field (:func:`line_of`).
 
 Pure Python + PyYAML.
 """
@@ -108,6 +110,20 @@ class LinedList(list):
         self.line, self.lines = line, []
 
 
+def line_of(doc: Any, field: str) -> int:
+    """The line of ``field`` (keys joined by ``.``, indices in brackets: ``a.b[2]``) inside ``doc``, a document read
+    with ``lines=True``, followed as deep as the document holds it (the line of the deepest part found)."""
+    line = getattr(doc, "line", 0)
+    for part in re.findall(r"[^.\[\]]+|\[\d+\]", field):
+        if isinstance(doc, LinedDict) and part in doc:
+            line, doc = doc.lines[part], doc[part]
+        elif isinstance(doc, LinedList) and part.startswith("[") and int(part[1:-1]) < len(doc):
+            line, doc = doc.lines[int(part[1:-1])], doc[int(part[1:-1])]
+        else:
+            break
+    return line
+
+
 # ------------------------------------------------------------------ scalars
 _TAG = "tag:yaml.org,2002:"
 _SEQ, _MAP, _MERGE, _INT, _FLOAT = (_TAG + kind for kind in ("seq", "map", "merge", "int", "float"))
@@ -194,8 +210,9 @@ def _parser(data: bytes):
     return _Parser(data)
 
 
-def _show_key(key: Any) -> str:
-    text = repr(key)
+def short_repr(value: Any) -> str:
+    """``repr(value)`` cut at 60 characters, to quote a value of an input in an error message."""
+    text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
@@ -224,9 +241,9 @@ def _build(parser, name: str, bounds: YamlBounds, schema: str, lines: bool, firs
             try:
                 duplicate = value in frame.value
             except TypeError:
-                fail(f"unusable key {_show_key(value)} (a key must be a scalar)", mark)
+                fail(f"unusable key {short_repr(value)} (a key must be a scalar)", mark)
             if duplicate:
-                raise YamlError(name, f"key {_show_key(value)} is given twice", mark.line + 1, mark.column + 1,
+                raise YamlError(name, f"key {short_repr(value)} is given twice", mark.line + 1, mark.column + 1,
                                 "while reading a mapping", frame.mark.line + 1, "content")  # fmt: skip
             if len(frame.value) >= bounds.items:
                 fail(f"a mapping of more than {bounds.items:,} entries, the most one may hold", mark, "bound")
