@@ -64,6 +64,12 @@ def _fmt(x: float) -> str:
     return f"{x:.1f}"
 
 
+def table4_rows(config: ExperimentConfig) -> list[str]:
+    """Table 4's rows: the case-based baseline first (the paper's reference, CBR), the learners, then the other baselines."""
+    reference = [a for a in registry.BASELINES if registry.BY_NAME[a].needs_cases]
+    return [*reference, *config.algorithm_list(), *(a for a in registry.BASELINES if a not in reference)]
+
+
 def table4_markdown(table: dict, config: ExperimentConfig) -> str:
     """Table 4, ours beside the paper's, for each reading."""
     lines = [
@@ -85,8 +91,7 @@ def table4_markdown(table: dict, config: ExperimentConfig) -> str:
         lines += [f"## Reading {letter}: {READING_TEXT[reading]}", ""]
         lines.append("| " + " | ".join(headers) + " |")
         lines.append("|" + "|".join(["---"] + ["---:"] * (len(headers) - 1)) + "|")
-        order = ["cbr", *config.algorithm_list(), "random", "rule"]
-        for name in order:
+        for name in table4_rows(config):
             row = table[reading][name]
             paper = PAPER_TABLE4.get(name, {})
             cells = [LABELS[name]]
@@ -186,7 +191,7 @@ def summary_text(result: dict) -> str:
         letter = READING_LETTER[reading]
         lines.append(f"Table 4, reading {letter}: {READING_TEXT[reading]}; ours (paper), %")
         lines.append(f"  {'approach':<20}" + "".join(f"{METRIC_LABELS[m]:>14}" for m in METRICS))
-        for name in ["cbr", *config.algorithm_list(), "random", "rule"]:
+        for name in table4_rows(config):
             row, paper = table[reading][name], PAPER_TABLE4.get(name, {})
             cells = "".join(f"{_fmt(row[m]) + ' (' + (str(paper[m]) if m in paper else '-') + ')':>14}" for m in METRICS)
             lines.append(f"  {LABELS[name]:<20}{cells}")

@@ -37,8 +37,8 @@ class LaunchSettings:
     """
 
     algorithm: str = setting_of(LearnerNodeSettings, "algorithm", description=(
-        "The attackers' algorithm (q: Q-learning; haql: the HAQL rule; cbhaql: case-based heuristics; cbr: cases alone, "
-        "no learning); the retrieval service runs for cbhaql and cbr"))  # fmt: skip
+        "The attackers' algorithm (" + "; ".join(f"{a}: {algorithms.BY_NAME[a].description}" for a in algorithms.GRAPH)
+        + "); the retrieval service runs for " + " and ".join(algorithms.GRAPH_CASES)))  # fmt: skip
     trials: int = setting(
         300, "Trials to play (the simulator's max_trials); the launcher stops once both learners reported the last one",
         low=1, high=next(s.high for s in describe(SimulatorSettings) if s.name == "max_trials"),
