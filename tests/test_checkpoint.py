@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cbharl_framework import files
-from cbharl_agents import checkpoint, teams
+from cbharl_agents import checkpoint, learner as learner_core, teams
 from cbharl_agents.agent import RobotAgent
 from cbharl_agents.checkpoint import CheckpointError
 from cbharl_agents.learner import LearnerConfig
@@ -58,11 +58,17 @@ def test_round_trip_restores_tables_draws_and_bookkeeping(tmp_path):
     assert other.pending_state[0] >= 0 and np.array_equal(other.pending_state, learner.pending_state)
     assert np.array_equal(other.pending_action, learner.pending_action)
     assert np.array_equal(other.return_at_decision, learner.return_at_decision)
-    # The exploration draws continue exactly where they were.
-    states, masks, suggested = np.array([7]), np.array([0b11111111]), np.array([-1])
-    a = [learner.tables.choose(np.array([0]), states, masks, suggested)[0] for _ in range(600)]
-    b = [other.tables.choose(np.array([0]), states, masks, suggested)[0] for _ in range(600)]
-    assert a == b
+    # The learning continues exactly where it was: the pending decision's update, the exploration draws.
+    def decisions(robot) -> list[int]:
+        actions = []
+        for k in range(600):
+            actions.append(int(learner_core.decide_one(robot.arrays(), robot.tables.params, 0, 7, 0b11111111, float(k),
+                                                       -1, True, learner_core.POLICY_EQUATION_4)))  # fmt: skip
+            robot.tables.refill_used_up(np.array([0]))
+        return actions
+
+    assert decisions(learner) == decisions(other)
+    assert np.array_equal(other.tables.q, learner.tables.q)
     assert not list(tmp_path.glob("*.tmp")), "the temporary file was left behind"
 
 

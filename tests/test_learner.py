@@ -7,11 +7,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from cbharl_agents import encoder
+from cbharl_agents import encoder, learner as learner_core
 from cbharl_agents.heuristics import NoHeuristic, RuleHeuristic
 from cbharl_agents.learner import (
     H_EVERY_DECISION,
     H_ONCE,
+    POLICY_EQUATION_4,
     POLICY_EXPLOIT,
     POLICY_GREEDY,
     LearnerConfig,
@@ -41,51 +42,79 @@ def tables(config=LearnerConfig(), n=1, n_states=4, seed=0):
     )
 
 
+def choose(robot: RobotLearner, state: int, mask: int, suggested: int = -1, t: int = 0) -> int:
+    """A training choice of the real decision step (:func:`learner.decide_one`) on table ``t`` with nothing pending,
+    so no update: its exploration draws, and with ``once`` the H it keeps; nothing is left pending either."""
+    robot.pending_state[t] = -1
+    action = learner_core.decide_one(robot.arrays(), robot.tables.params, t, state, mask, 0.0, suggested, True,
+                                     POLICY_EQUATION_4)  # fmt: skip
+    robot.tables.refill_used_up(np.array([t]))
+    robot.pending_state[t] = -1
+    return int(action)
+
+
+def update(robot: RobotLearner, s: int, a: int, reward: float, next_state: int, next_mask: int, bootstrap: bool) -> float:
+    """Equation 1 for (s, a) through the real steps: (s, a) made pending, then the next decision in ``next_state``
+    (``bootstrap``) or the trial's end (not), ``reward`` after it; the TD error."""
+    robot.pending_state[0], robot.pending_action[0], robot.return_at_decision[0] = s, a, 0.0
+    p = robot.tables.params
+    if bootstrap:
+        learner_core.decide_one(robot.arrays(), p, 0, next_state, next_mask, reward, -1, True, POLICY_GREEDY)
+    else:
+        learner_core.end_one(robot.arrays(), p, 0, next_state, next_mask, reward, False, True)
+    robot.pending_state[0] = -1
+    return float(robot.last_td[0])
+
+
 def test_q_update_matches_equation_1_by_hand():
-    q = tables()
+    robot = RobotLearner(tables(), 0)
+    q = robot.tables
     q.q[0] = 0.0
     q.q[0, 2, 3] = 0.5  # Q(s, a)
     q.q[0, 1, :] = [0.1, 0.7, 0.2, 0, 0, 0, 0, 0.3]  # max_a' Q(s', a') = 0.7
-    td = q.update([0], [2], [3], [10.0], [1], [ALL], [True])
+    td = update(robot, 2, 3, 10.0, 1, ALL, True)
     # 0.5 + 0.9 * (10 + 0.9 * 0.7 - 0.5) = 0.5 + 0.9 * 10.13 = 9.617
     assert q.q[0, 2, 3] == pytest.approx(9.617)
-    assert td[0] == pytest.approx(10.13)
-    q.update([0], [1], [0], [-100.0], [2], [ALL], [False])
+    assert td == pytest.approx(10.13)
+    update(robot, 1, 0, -100.0, 2, ALL, False)
     assert q.q[0, 1, 0] == pytest.approx(0.1 + 0.9 * (-100.0 - 0.1))  # terminal: no bootstrap
     assert q.updates[0, 2, 3] == 1 and q.updates[0, 1, 0] == 1 and q.updates.sum() == 2
 
 
 def test_the_update_maxes_over_the_actions_available_in_the_next_state():
-    q = tables()
+    robot = RobotLearner(tables(), 0)
+    q = robot.tables
     q.q[0] = 0.0
     q.q[0, 1, :] = [0.1, 0.7, 0.2, 0, 0, 0, 0, 0.3]  # GET_BALL (0.7) is the best, but not the holder's
-    q.update([0], [2], [3], [10.0], [1], [MINE], [True])
+    update(robot, 2, 3, 10.0, 1, MINE, True)
     best_available = max(q.q[0, 1, a] for a in range(N_ACTIONS) if (MINE >> a) & 1)  # 0.2, DRIBBLE_TO_GOAL
     assert q.q[0, 2, 3] == pytest.approx(0.9 * (10 + 0.9 * best_available))
 
 
-@pytest.mark.parametrize("update", ["once", "every_decision"])
-def test_heuristic_makes_the_suggested_action_greedy(update):
-    config = dataclasses.replace(LearnerConfig(), exploration=0.0, heuristic_update=update)
-    q = tables(config, n=1, n_states=50)
-    states = np.arange(50)
-    table = np.zeros(50, dtype=np.int64)
-    plain = q.choose(table, states, np.full(50, ALL), np.full(50, -1))
+@pytest.mark.parametrize("heuristic_update", ["once", "every_decision"])
+def test_heuristic_makes_the_suggested_action_greedy(heuristic_update):
+    config = dataclasses.replace(LearnerConfig(), exploration=0.0, heuristic_update=heuristic_update)
+    robot = RobotLearner(tables(config, n=1, n_states=50), 0)
+    q = robot.tables
+    plain = np.array([choose(robot, s, ALL) for s in range(50)])
     assert np.array_equal(plain, np.argmax(q.q[0], axis=1))
     suggested = (plain + 3) % N_ACTIONS  # never the greedy action
-    h = q.heuristic(table, states, np.full(50, ALL), suggested)
-    assert np.allclose(h[states, suggested], q.q[0].max(axis=1) - q.q[0, states, suggested] + config.eta)
-    assert np.array_equal(q.choose(table, states, np.full(50, ALL), suggested), suggested)
+    once = heuristic_update == "once"
+    h = [learner_core.heuristic_value(q.q, q.h, 0, s, suggested[s], ALL, config.eta, once) for s in range(50)]
+    assert np.allclose(h, q.q[0].max(axis=1) - q.q[0, np.arange(50), suggested] + config.eta)
+    assert np.isnan(q.h).all()  # a query keeps nothing
+    assert np.array_equal([choose(robot, s, ALL, suggested[s]) for s in range(50)], suggested)
+    assert np.isfinite(q.h).sum() == (50 if once else 0)  # a training choice keeps H with once
 
 
 def test_a_kept_heuristic_can_be_overruled_by_learning_and_a_recomputed_one_cannot():
     """heuristic_update: once keeps H(s, a) from its first use; every_decision follows Q."""
-    for update, overruled in (("once", True), ("every_decision", False)):
-        q = tables(dataclasses.replace(LearnerConfig(), exploration=0.0, heuristic_update=update))
+    for heuristic_update, overruled in (("once", True), ("every_decision", False)):
+        robot = RobotLearner(tables(dataclasses.replace(LearnerConfig(), exploration=0.0, heuristic_update=heuristic_update)), 0)
         kick = int(Action.KICK_TO_GOAL)
-        assert q.choose([0], [2], [MINE], [kick])[0] == kick
-        q.q[0, 2, kick] -= 50.0  # learning found the suggested action bad
-        assert (q.choose([0], [2], [MINE], [kick])[0] != kick) == overruled
+        assert choose(robot, 2, MINE, kick) == kick
+        robot.tables.q[0, 2, kick] -= 50.0  # learning found the suggested action bad
+        assert (choose(robot, 2, MINE, kick) != kick) == overruled
 
 
 def test_h_follows_the_current_q_by_default_as_table_3_computes_it():
@@ -112,33 +141,33 @@ def test_frozen_evaluation_keeps_no_heuristic_value():
 
 
 def test_unavailable_actions_are_never_chosen_and_an_unavailable_suggestion_counts_as_none():
-    q = tables(n_states=5)
-    q.q[0, 1, Action.GET_BALL] = 50.0  # the best value, but not available to the holder
-    picks = np.array([q.choose([0], [1], [MINE], [-1])[0] for _ in range(3000)])
+    robot = RobotLearner(tables(n_states=5), 0)
+    robot.tables.q[0, 1, Action.GET_BALL] = 50.0  # the best value, but not available to the holder
+    picks = np.array([choose(robot, 1, MINE) for _ in range(3000)])
     assert set(picks.tolist()) == {a for a in range(N_ACTIONS) if (MINE >> a) & 1}  # random picks range over them
     greedy = dataclasses.replace(LearnerConfig(), exploration=0.0)
-    g = tables(greedy, n_states=5)
-    g.q[0, 1, Action.GET_BALL] = 50.0
-    best = max((a for a in range(N_ACTIONS) if (MINE >> a) & 1), key=lambda a: g.q[0, 1, a])
-    assert g.choose([0], [1], [MINE], [-1])[0] == best
-    assert g.choose([0], [1], [MINE], [int(Action.SUPPORT)])[0] == best  # SUPPORT is not the holder's: H = 0
-    assert g.heuristic([0], [1], [MINE], [int(Action.SUPPORT)]).sum() == 0.0
-    assert g.choose([0], [1], [MATE], [-1])[0] in (Action.WAIT, Action.SUPPORT)
+    g = RobotLearner(tables(greedy, n_states=5), 0)
+    g.tables.q[0, 1, Action.GET_BALL] = 50.0
+    best = max((a for a in range(N_ACTIONS) if (MINE >> a) & 1), key=lambda a: g.tables.q[0, 1, a])
+    assert choose(g, 1, MINE) == best
+    assert choose(g, 1, MINE, int(Action.SUPPORT)) == best  # SUPPORT is not the holder's: H = 0
+    assert choose(g, 1, MATE) in (Action.WAIT, Action.SUPPORT)
 
 
 def test_exploration_rate_and_reproducible_draws():
-    a, b = tables(n=2, n_states=10), tables(n=2, n_states=10)
-    greedy = np.argmax(a.q[0, 3])
-    picks = np.array([a.choose([0], [3], [ALL], [-1])[0] for _ in range(4000)])
+    a, b = RobotLearner(tables(n=2, n_states=10), 0), RobotLearner(tables(n=2, n_states=10), 0)
+    greedy = np.argmax(a.tables.q[0, 3])
+    picks = np.array([choose(a, 3, ALL) for _ in range(4000)])
     assert (picks != greedy).mean() == pytest.approx(0.2 * 7 / 8, abs=0.03)
-    again = np.array([b.choose([0], [3], [ALL], [-1])[0] for _ in range(4000)])
+    again = np.array([choose(b, 3, ALL) for _ in range(4000)])
     assert np.array_equal(picks, again)
 
 
 def test_exploration_read_as_the_exploitation_threshold_of_equation_2():
-    literal = tables(dataclasses.replace(LearnerConfig(), exploration_meaning="exploitation_threshold"), n_states=10)
-    greedy = np.argmax(literal.q[0, 3])
-    picks = np.array([literal.choose([0], [3], [ALL], [-1])[0] for _ in range(4000)])
+    literal = RobotLearner(tables(dataclasses.replace(LearnerConfig(), exploration_meaning="exploitation_threshold"),
+                                  n_states=10), 0)  # fmt: skip
+    greedy = np.argmax(literal.tables.q[0, 3])
+    picks = np.array([choose(literal, 3, ALL) for _ in range(4000)])
     assert (picks != greedy).mean() == pytest.approx(0.8 * 7 / 8, abs=0.03)  # greedy only if q <= p = 0.2
 
 
@@ -210,12 +239,12 @@ def test_decisions_draw_the_tables_stream_across_blocks():
     batch.reset()
     obs = batch.s.observation()
     learner = RobotLearner(tables(n_states=encoder.N_STATES), 0)
-    twin = tables(n_states=encoder.N_STATES)
+    twin = RobotLearner(tables(n_states=encoder.N_STATES), 0)
     obs.ball[0] = obs.pos[0, 1]  # the ball at my teammate's feet: I may GET_BALL, WAIT or SUPPORT
-    field, state, none = np.array([0]), encoder.encode(obs, 0), np.array([-1])
-    mask = availability.masks(obs, 0)
+    field, state, none = np.array([0]), int(encoder.encode(obs, 0)[0]), np.array([-1])
+    mask = int(availability.masks(obs, 0)[0])
     decided = [learner.decide(obs, field, none, learning=False)[0] for _ in range(600)]  # over two blocks of draws
-    assert decided == [twin.choose(field, state, mask, none)[0] for _ in range(600)]
+    assert decided == [choose(twin, state, mask) for _ in range(600)]
     assert len(set(decided)) > 1  # explorations among them
 
 

@@ -1,9 +1,9 @@
 """The learner proven right on small MDPs whose values are computed by hand, through its real compiled step.
 
 Every test drives :func:`cbharl_agents.learner.decide_one` and
-:func:`~cbharl_agents.learner.end_one` (the state-free halves of the soccer
-robots' :func:`~cbharl_agents.learner.decide_robot` and
-:func:`~cbharl_agents.learner.end_robot`) on a :class:`RobotLearner`'s own
+:func:`~cbharl_agents.learner.end_one` (the decision and the trial's end on any state,
+which the soccer robots' :func:`~cbharl_agents.learner.decide_robot` and
+:func:`~cbharl_agents.learner.end_robot` call) on a :class:`RobotLearner`'s own
 arrays: its Q-table, its kept H, its exploration draws (refilled by
 :meth:`QTables.refill_used_up`), its semi-MDP bookkeeping, with rewards passed
 only as a trial's running return, as the rules kernel passes them.
@@ -172,7 +172,7 @@ def _learn(heuristic: str | None, heuristic_update: str = "every_decision", seed
     assert learner.Params._fields[0] == "alpha"
     tables = QTables(config, N_STATES, N_ACTIONS, [np.random.default_rng([seed, 0])], [np.random.default_rng([seed, 1])])
     tables.q[0, ~AVAILABLE] = TRAP
-    arrays, p = RobotLearner(tables, 0).arrays(), learner.params(config)
+    arrays, p = RobotLearner(tables, 0).arrays(), tables.params
     env_draws = np.random.default_rng([seed, 2]).random(2 * DECISIONS)  # one per decision, one per trial's start
     trial, trial_return, table = np.array([-1, 0, 0, 0]), np.zeros(1), np.array([0])
     while trial[2] < DECISIONS:
@@ -234,7 +234,7 @@ def _robot(q0: np.ndarray, **config) -> RobotLearner:
 def _decide(robot: RobotLearner, state: int, trial_return: float, suggested: int = NO_SUGGESTION,
             policy: int = POLICY_EQUATION_4, learning: bool = True) -> int:  # fmt: skip
     """One decision of ``robot`` in ``state``; ``learning=False``: a choice alone (no update, no kept H)."""
-    p = learner.params(robot.tables.config)
+    p = robot.tables.params
     action = learner.decide_one(robot.arrays(), p, 0, state, int(MASKS[state]), trial_return, suggested, learning,
                                 policy)  # fmt: skip
     robot.tables.refill_used_up(np.array([0]))
@@ -242,7 +242,7 @@ def _decide(robot: RobotLearner, state: int, trial_return: float, suggested: int
 
 
 def _end(robot: RobotLearner, state: int, trial_return: float, timeout: bool) -> None:
-    p = learner.params(robot.tables.config)
+    p = robot.tables.params
     learner.end_one(robot.arrays(), p, 0, state, int(MASKS[state]), trial_return, timeout, True)
 
 
@@ -318,15 +318,15 @@ def test_xi_and_eta_choose_as_equations_4_and_5(xi, eta, chosen, heuristic_updat
     assert _decide(robot, 1, 0.0, suggested=WAIT, policy=POLICY_EXPLOIT, learning=False) == chosen
     assert _decide(robot, 1, 0.0, suggested=WAIT, learning=False) == chosen  # with the draws (none explores)
     assert np.isnan(robot.tables.h).all()  # frozen choices keep no H, even with once
-    h = robot.tables.heuristic([0], [1], [MASKS[1]], [WAIT])[0]
-    assert np.array_equal(h, [0.0, 0.0, 2.0 - 0.5 + eta])  # equation 5, zero but for the suggestion
+    h = learner.heuristic_value(robot.tables.q, robot.tables.h, 0, 1, WAIT, int(MASKS[1]), eta, heuristic_update == "once")
+    assert h == 2.0 - 0.5 + eta  # equation 5 for the suggestion (the others' H is 0: they get no bonus)
 
 
 def test_equation_5_takes_the_best_over_the_available_actions_only():
     """In state 0 (SHOOT unavailable, its entry TRAP) H(0, WAIT) = Q(0, ADVANCE) - Q(0, WAIT) + eta."""
     q0 = np.array([[2.0, TRAP, 0.5], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
     robot = _robot(q0, xi=0.5, eta=1.0, exploration=0.0)
-    assert robot.tables.heuristic([0], [0], [MASKS[0]], [WAIT])[0].tolist() == [0.0, 0.0, 2.5]
+    assert learner.heuristic_value(robot.tables.q, robot.tables.h, 0, 0, WAIT, int(MASKS[0]), 1.0, False) == 2.5
     assert _decide(robot, 0, 0.0, suggested=WAIT, policy=POLICY_EXPLOIT, learning=False) == ADVANCE  # 0.5 + 1.25 < 2
 
 

@@ -12,7 +12,7 @@ random draws (the generators live in Python). Q-learning and HAQL decisions,
 every greedy one, and CB-HAQL's once the tracker has answered, are made in the
 compiled loop by the learner's own decision step
 (:func:`cbharl_agents.learner.decide_robot`, which
-:meth:`~cbharl_agents.learner.RobotLearner.decide` calls too) with the HAQL rule
+:meth:`~cbharl_agents.learner.RobotLearner.decide` calls too, for one field) with the HAQL rule
 (:func:`cbharl_agents.heuristics.rule_suggestion`), on the learners' and the
 batch's own arrays (:meth:`~cbharl_agents.learner.RobotLearner.arrays`,
 :attr:`SoccerBatch.arrays <cbharl_sim.soccer.SoccerBatch>`), and commanded by
@@ -91,6 +91,7 @@ def _run(p, b, l0, l1, lp, fields, kind, learning, policy, suggestion, ready, fr
         if not listed[i]:
             done[i] = True  # held out of the kernel's ticks
     reward = np.zeros(n)  # the kernel's per-tick output; learners read the trial's return instead
+    field, suggested, action = np.zeros(1, np.int64), np.zeros(1, np.int64), np.zeros(1, np.int64)  # one field's decision
     n_active = len(fields)
     while n_active > 0:
         for k in range(len(fields)):
@@ -114,12 +115,17 @@ def _run(p, b, l0, l1, lp, fields, kind, learning, policy, suggestion, ready, fr
                     s0, s1 = suggestion[i, 0], suggestion[i, 1]
                     ready[i] = False
                 a0, a1 = -1, -1
+                field[0] = i
                 if must_decide[i, 0]:
-                    a0 = learner_core.decide_robot(l0, lp, b.ball, b.ball_vel, b.pos, b.holder, b.attack_direction,
-                                                   b.trial_return, i, 0, s0, learning[i], policy[i])  # fmt: skip
+                    suggested[0] = s0
+                    learner_core.decide_robot(l0, lp, b.ball, b.ball_vel, b.pos, b.holder, b.attack_direction,
+                                              b.trial_return, 0, field, suggested, learning[i], policy[i], action)  # fmt: skip
+                    a0 = action[0]
                 if must_decide[i, 1]:
-                    a1 = learner_core.decide_robot(l1, lp, b.ball, b.ball_vel, b.pos, b.holder, b.attack_direction,
-                                                   b.trial_return, i, 1, s1, learning[i], policy[i])  # fmt: skip
+                    suggested[0] = s1
+                    learner_core.decide_robot(l1, lp, b.ball, b.ball_vel, b.pos, b.holder, b.attack_direction,
+                                              b.trial_return, 1, field, suggested, learning[i], policy[i], action)  # fmt: skip
+                    a1 = action[0]
                 if a0 >= 0:
                     kernel.apply_command(b, i, 0, a0)
                 if a1 >= 0:
@@ -211,7 +217,7 @@ def play_phases(
     use_learners = learners is not None
     if use_learners:
         l0, l1 = (lrn.arrays() for lrn in learners)
-        lp = learner_core.params(learners[0].tables.config)
+        lp = learners[0].tables.params
         draw_block = learners[0].tables.draw_block
         kind = np.full(n, KIND_PYTHON) if kind is None else np.asarray(kind, dtype=np.int64)
         if (kind == KIND_CASE).any() and cases is None:

@@ -1,62 +1,66 @@
-"""Tabular Q-learning with an injected heuristic: Q-learning, HAQL and CB-HAQL.
+"""The learner of every algorithm: tabular Q-learning with an injected heuristic (Q-learning, HAQL, CB-HAQL).
 
-One learner for all three algorithms of the paper; they differ only by the
-heuristic action passed to :meth:`QTables.choose` (see :mod:`cbharl_agents.heuristics`):
+The paper's equations as the code computes them, each beside the function that does
+it. Macro-actions make the task a semi-MDP (domain notes, decided): the steps are a
+robot's decisions, ``R`` is the reward summed since its previous decision (the rules
+kernel's ``trial_return`` now minus then) and gamma applies once per decision.
+``A(s)`` is the set of actions available in ``s`` (equation 2's "among those available
+in state s"; :mod:`cbharl_sim.availability`, a bit mask); every max and argmax ranges
+over it and takes the first action on a tie.
 
-* the update is Q-learning's (equation 1):
-  ``Q(s,a) <- Q(s,a) + alpha [r + gamma max_a' Q(s',a') - Q(s,a)]``;
-* the choice is equation 4, ``argmax_a [Q(s,a) + xi H(s,a)]`` with probability
-  ``1 - exploration``, a uniformly random action otherwise, where H is equation 5:
-  ``H(s,a) = max_i Q(s,i) - Q(s,a) + eta`` for the heuristic's action, 0 for the
-  others. Without a heuristic action (Q-learning, or no case) H = 0 and the rule
-  is plain epsilon-greedy (equation 2).
-* every choice, every max and the heuristic's action range over the actions
-  *available* in the state (equation 2: "among those available in state s";
-  :mod:`cbharl_sim.availability`, passed as a bit mask): an unavailable
-  suggestion counts as none (H = 0).
+* Equation 1, the update (:func:`_q_update`), made at a robot's decision in ``s'`` for
+  its previous decision ``(s, a)``::
+
+      Q(s, a) <- Q(s, a) + alpha [R + gamma max_{a' in A(s')} Q(s', a') - Q(s, a)]
+
+  and at the trial's end (:func:`end_one`) without the ``gamma max`` term, but for a
+  timeout: a truncation, which bootstraps from the state where it stopped.
+* Equation 2, the choice without a heuristic (:func:`_explores`, :func:`_random_available`,
+  :func:`_best`): ``argmax_{a in A(s)} Q(s, a)`` if ``u >= exploration``, else a
+  uniformly random action of ``A(s)`` (``u`` uniform; with ``exploration_meaning =
+  exploitation_threshold``, equation 2 read literally: greedy iff ``u <= exploration``).
+* Equation 4, the choice with a heuristic (:func:`_choose`): ``argmax_{a in A(s)} [Q(s, a)
+  + xi H(s, a)]`` when not exploring, the same random action otherwise.
+* Equation 5, the heuristic (:func:`heuristic_value`), for the action ``pi_H(s)`` the
+  heuristic suggests: ``H(s, pi_H(s)) = max_{a in A(s)} Q(s, a) - Q(s, pi_H(s)) + eta``,
+  and ``H = 0`` for every other action. No suggestion (-1, Q-learning, or no case) or an
+  unavailable one is ``H = 0``: equation 4 is then equation 2.
+
+The algorithms differ only by the heuristic's suggestion (:mod:`cbharl_agents.heuristics`),
+which acts in the choice alone: what Q learns is Q-learning's (off-policy).
 
 Two readings of the paper are settings (:class:`LearnerConfig`), each with its
 ablation (``make ablations``):
 
-* ``heuristic_update``: when H is computed. ``every_decision`` (default): H is
-  equation 5 from the current Q at each decision where the heuristic suggests an
-  action, as the paper's Table 3 writes it ("Compute H_t(s,a) using Equation 5
-  with the actions suggested by the case selected", inside the per-step loop;
-  Table 2: "Update the values of H_t(s,a) as desired" at each step; equation 5
-  is written in the current Q). With xi = eta = 1 the suggested action then
-  wins the choice; what Q learns is still Q-learning's (off-policy), which the
-  greedy reading of Table 4 shows. ``once`` (ablation ``h-once``): H(s, a)
-  computed the first time the heuristic suggests ``a`` in ``s`` and kept, so
-  that learning can overrule it once Q(s, a) falls by more than eta. Frozen
-  evaluation never writes a kept H.
-* ``exploration_meaning``: ``random_probability`` (default, the domain notes):
-  a random action with probability ``exploration`` (0.2);
-  ``exploitation_threshold``: equation 2 read literally, greedy if q <= p, so
-  with p = 0.2 a random action with probability 0.8.
+* ``heuristic_update``: when H is computed. ``every_decision`` (default): equation 5
+  from the current Q at each decision where the heuristic suggests an action, as the
+  paper's Table 3 writes it ("Compute H_t(s,a) using Equation 5 with the actions
+  suggested by the case selected", inside the per-step loop; Table 2: "Update the
+  values of H_t(s,a) as desired" at each step). With xi = eta = 1 the suggested
+  action then wins every choice that does not explore. ``once`` (ablation ``h-once``):
+  H(s, a) computed the first time a training choice uses the suggestion ``a`` in ``s``
+  and kept (:func:`decide_one` keeps it), so that learning can overrule it once
+  Q(s, a) falls by more than eta. A frozen table keeps nothing.
+* ``exploration_meaning``: ``random_probability`` (default, the domain notes): a random
+  action with probability ``exploration`` (0.2); ``exploitation_threshold``: equation 2
+  literally, greedy if q <= p, so with p = 0.2 a random action with probability 0.8.
 
-Macro-actions make the task a semi-MDP (domain notes, decided): one update per
-decision of a robot, on the reward summed since its previous decision, with
-gamma applied once per decision; at the end of a trial each robot gets its
-terminal update, bootstrapping only after a timeout (a truncation).
-
-Everything is batched: ``L`` independent tables updated in one numpy call. Every
-table draws its initial values and its exploration from its own seeded
-generator (streams ``Q_INIT`` and ``EXPLORATION`` of :mod:`cbharl_sim.seeding`),
-two draws per decision whatever is chosen, so a run is reproducible from its
-seed whatever the batch.
-
-A decision step is one compiled function, :func:`decide_robot` (state, available
-actions, update of the previous decision, choice), and a trial's end another,
-:func:`end_robot`: :meth:`RobotLearner.decide` and :meth:`RobotLearner.end_trial`
-call them for each field (the in-process teams, :mod:`cbharl_agents.teams`, and
-the learner nodes, :mod:`cbharl_agents.agent`), and the experiment engine's
-compiled loop (:mod:`cbharl_agents.engine`) calls :func:`decide_robot` itself.
-Both encode the robot's state and hand it to :func:`decide_one` and
-:func:`end_one`, which work on any state index and action mask (the tests drive
-them on small MDPs, ``tests/test_learner_convergence.py``).
-Rewards are never passed around: a decision's reward is the difference of the
-observation's ``trial_return`` (summed by the rules kernel) between it and the
-robot's next decision or the trial's end.
+How the code is laid out. A decision is one compiled function, :func:`decide_one`, on
+any state index and action mask: the update of the robot's pending decision, then the
+choice, which becomes the pending decision. :func:`end_one` is a trial's end. The soccer
+robots reach them through :func:`decide_robot` and :func:`end_robot`, compiled loops over
+the fields where a robot decides that encode its state (:func:`cbharl_agents.encoder.encode_one`)
+and its available actions first. Everything calls these: :meth:`RobotLearner.decide` and
+:meth:`RobotLearner.end_trial` (the in-process teams, :mod:`cbharl_agents.teams`, and the
+learner nodes, :mod:`cbharl_agents.agent`), the experiment engine's compiled loop
+(:mod:`cbharl_agents.engine`), and the tests, which drive :func:`decide_one` and
+:func:`end_one` on small MDPs (``tests/test_learner_convergence.py``). A :class:`QTables`
+holds ``n_tables`` independent tables (one per field), each drawing its initial values and
+its exploration from its own seeded generator (streams ``Q_INIT`` and ``EXPLORATION`` of
+:mod:`cbharl_sim.seeding`), two draws per decision whatever is chosen, so that a run is
+reproducible from its seed whatever the batch. Rewards are never passed around: a
+decision's reward is the difference of the observation's ``trial_return`` between it and
+the robot's next decision or the trial's end.
 
 Pure Python + numpy + numba.
 """
@@ -120,6 +124,7 @@ POLICY_EXPLOIT = 2  # equation 4 without exploration, no draws (reading C)
 
 
 def params(config: LearnerConfig) -> Params:
+    """``config`` as the compiled code reads it (:attr:`QTables.params` holds it for the tables' config)."""
     value = lambda name: getattr(config, name)  # noqa: E731
     return Params(*(CHOICE_CODES[n][value(n)] if n in CHOICE_CODES else float(value(n)) for n in Params._fields))
 
@@ -133,11 +138,10 @@ LearnerArrays = collections.namedtuple(
 )
 
 
-# The equations, compiled (called for a few rows per tick, where numpy's per-call overhead would
-# dominate), one table at a time: the batched loops, the decisions and the engine's loop call them.
+# The equations, compiled (a decision is a few rows of a table, where numpy's per-call overhead would dominate).
 @njit
 def _best(row, mask):
-    """The available action with the highest value in ``row`` (the first on a tie), and that value."""
+    """The available action with the highest value in ``row`` (the first on a tie), and that value: equation 2's argmax."""
     best, best_value = -1, -np.inf
     for a in range(len(row)):
         if (mask >> a) & 1 and row[a] > best_value:
@@ -146,44 +150,43 @@ def _best(row, mask):
 
 
 @njit
-def _h_value(q, h, t, state, a, mask, eta, once, learning):
-    """H(s, a) of equation 5 for the suggested (available) action ``a``, from the current Q; with ``once``, the
-    value kept in ``h`` (computed and kept at its first use while ``learning``: a frozen table keeps nothing)."""
+def heuristic_value(q, h, t, state, a, mask, eta, once):
+    """H(s, a) of equation 5 for the suggested, available action ``a`` on table ``t``, from the current Q;
+    with ``once``, the value kept in ``h`` if there is one. A query: it writes nothing (:func:`decide_one` keeps H)."""
     if once and not np.isnan(h[t, state, a]):
         return h[t, state, a]
-    value = _best(q[t, state], mask)[1] - q[t, state, a] + eta
-    if once and learning:
-        h[t, state, a] = value
-    return value
+    return _best(q[t, state], mask)[1] - q[t, state, a] + eta
 
 
 @njit
-def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring, learning):
-    """Equation 4 on table ``t`` over the actions of ``mask`` (equation 2 if ``suggested`` is -1 or
-    unavailable); ``exploring``: with its random actions, from the table's next two draws (else none);
-    ``learning``: the table is not frozen (a kept H may be written)."""
-    explore = False
-    if exploring:
-        u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
-        cursor[t] += 1
-        if p.exploration_meaning == EXPLORE_EXPLOITATION_THRESHOLD:
-            explore = u_explore > p.exploration
-        else:
-            explore = u_explore < p.exploration
-    if explore:
-        n_available = 0
-        for a in range(q.shape[2]):
-            n_available += (mask >> a) & 1
-        k = min(int(u_action * n_available), n_available - 1)
-        for a in range(q.shape[2]):
-            if (mask >> a) & 1:
-                if k == 0:
-                    return a
-                k -= 1
-    row = q[t, state]
-    if suggested < 0 or not (mask >> suggested) & 1:
-        return _best(row, mask)[0]
-    bonus = p.xi * _h_value(q, h, t, state, suggested, mask, p.eta, p.heuristic_update == H_ONCE, learning)
+def _explores(draws, cursor, t, p):
+    """Whether table ``t``'s choice explores (equation 2's test on its next draw ``u``), and the second draw, which
+    picks the random action; a choice that may explore takes both draws of its decision, whatever it chooses."""
+    u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
+    cursor[t] += 1
+    if p.exploration_meaning == EXPLORE_EXPLOITATION_THRESHOLD:
+        return u_explore > p.exploration, u_action
+    return u_explore < p.exploration, u_action
+
+
+@njit
+def _random_available(mask, u, n_actions):
+    """The action of ``mask`` that the uniform draw ``u`` picks: equation 2's random action."""
+    n_available = 0
+    for a in range(n_actions):
+        n_available += (mask >> a) & 1
+    k = min(int(u * n_available), n_available - 1)
+    for a in range(n_actions):
+        if (mask >> a) & 1:
+            if k == 0:
+                return a
+            k -= 1
+    return -1
+
+
+@njit
+def _choose(row, mask, suggested, bonus):
+    """Equation 4's argmax over the actions of ``mask``: ``row[a]``, plus ``bonus`` (xi H) for ``suggested``."""
     best, best_value = -1, -np.inf
     for a in range(len(row)):
         if (mask >> a) & 1:
@@ -194,7 +197,7 @@ def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring, le
 
 
 @njit
-def _update_one(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, alpha, gamma):
+def _q_update(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, alpha, gamma):
     """Equation 1 on table ``t``, the max over the actions ``next_mask`` allows in ``next_state``; the TD error."""
     future = _best(q[t, next_state], next_mask)[1] if bootstrap else 0.0
     td = reward + gamma * future - q[t, s, a]
@@ -207,25 +210,33 @@ def _update_one(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, a
 def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, policy):
     """One decision of a :class:`RobotLearner` on table ``t`` (field ``t``), in ``state``; the action.
 
-    The semi-MDP bookkeeping (see :class:`RobotLearner`): with ``learning``,
-    the update of the previous decision on the reward since it was made (the
-    field's ``trial_return`` now minus then); then the choice among the actions
-    of ``mask`` by ``policy`` (``POLICY_*``: equation 4 with the heuristic's
-    ``suggested`` action or -1, with or without exploration; or the best Q
-    value, no draws); the decision becomes the pending one. ``learner`` is
-    :class:`LearnerArrays`, ``p`` :class:`Params`. A table whose draws this
-    uses up needs :meth:`QTables.refill_used_up` before its next decision.
+    With ``learning``, equation 1 for the pending decision on the reward since it
+    was made (the field's ``trial_return`` now minus then); then the choice among
+    the actions of ``mask`` by ``policy`` (``POLICY_*``): equation 4 with the
+    heuristic's ``suggested`` action or -1, with exploration (two draws) or without;
+    or greedy on Q (no draws). The decision becomes the pending one. ``learner`` is
+    :class:`LearnerArrays`, ``p`` :class:`Params`. A table whose draws this uses up
+    needs :meth:`QTables.refill_used_up` before its next decision.
     """
+    q = learner.q
     if learning and learner.pending_state[t] >= 0:
-        learner.last_td[t] = _update_one(
-            learner.q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
+        learner.last_td[t] = _q_update(
+            q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
             trial_return - learner.return_at_decision[t], state, mask, True, p.alpha, p.gamma,
         )  # fmt: skip
-    if policy == POLICY_GREEDY:
-        action = _best(learner.q[t, state], mask)[0]
+    explore, u_action = False, 0.0
+    if policy == POLICY_EQUATION_4:
+        explore, u_action = _explores(learner.draws, learner.draw_cursor, t, p)
+    if explore:
+        action = _random_available(mask, u_action, q.shape[2])
+    elif policy == POLICY_GREEDY or not availability.is_available(mask, suggested):
+        action = _best(q[t, state], mask)[0]
     else:
-        action = _choose_one(learner.q, learner.h, t, state, suggested, mask, learner.draws, learner.draw_cursor, p,
-                             policy == POLICY_EQUATION_4, learning)  # fmt: skip
+        once = p.heuristic_update == H_ONCE
+        h = heuristic_value(q, learner.h, t, state, suggested, mask, p.eta, once)
+        if once and learning and np.isnan(learner.h[t, state, suggested]):
+            learner.h[t, state, suggested] = h  # kept from its first use in training
+        action = _choose(q[t, state], mask, suggested, p.xi * h)
     learner.pending_state[t] = state
     learner.pending_action[t] = action
     learner.return_at_decision[t] = trial_return
@@ -233,30 +244,15 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
 
 
 @njit
-def decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, i, robot, suggested,
-                 learning, policy):  # fmt: skip
-    """The decision step of attacker ``robot`` on field ``i`` (table ``i``) of an observation's arrays; the action.
-
-    Its state (:func:`cbharl_agents.encoder.encode_one`), its available actions
-    (:func:`cbharl_sim.availability.available_mask`), then :func:`decide_one`:
-    the one implementation of a decision, for :meth:`RobotLearner.decide` (the
-    in-process teams and the learner nodes) and the experiment engine's loop.
-    """
-    state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
-    mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
-    return decide_one(learner, p, i, state, mask, trial_return[i], suggested, learning, policy)
-
-
-@njit
 def end_one(learner, p, t, state, mask, trial_return, bootstrap, learning):
-    """The terminal step of a :class:`RobotLearner` on table ``t`` whose trial ended in ``state``: none pending after.
+    """The end of the trial on table ``t``, reached in ``state``: none pending after.
 
-    With ``learning``, the pending decision's update on the reward since it was
-    made (``trial_return`` now minus then), from ``state`` and its available
+    With ``learning``, equation 1 for the pending decision on the reward since it
+    was made (``trial_return`` now minus then), from ``state`` and its available
     actions ``mask`` only if ``bootstrap`` (a timeout: a truncation, not an end).
     """
     if learning and learner.pending_state[t] >= 0:
-        learner.last_td[t] = _update_one(
+        learner.last_td[t] = _q_update(
             learner.q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
             trial_return - learner.return_at_decision[t], state, mask, bootstrap, p.alpha, p.gamma,
         )  # fmt: skip
@@ -264,27 +260,30 @@ def end_one(learner, p, t, state, mask, trial_return, bootstrap, learning):
 
 
 @njit
-def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, i, robot, learning):
-    """The terminal step of attacker ``robot`` on field ``i`` (table ``i``) whose trial ended: :func:`end_one` in
-    the robot's state then, bootstrapping only after a timeout."""
-    state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
-    mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
-    end_one(learner, p, i, state, mask, trial_return[i], outcome[i] == _TIMEOUT, learning)
+def decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, robot, fields, suggested,
+                 learning, policy, actions):  # fmt: skip
+    """The decisions of attacker ``robot`` on ``fields`` (table ``i`` learns on field ``i``) of an observation's arrays.
+
+    On each field, the robot's state (:func:`cbharl_agents.encoder.encode_one`) and
+    available actions (:func:`cbharl_sim.availability.available_mask`), then
+    :func:`decide_one` with the heuristic's ``suggested[k]``; the action goes to ``actions[k]``.
+    """
+    for k in range(len(fields)):
+        i = fields[k]
+        state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
+        mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
+        actions[k] = decide_one(learner, p, i, state, mask, trial_return[i], suggested[k], learning, policy)
 
 
 @njit
-def _decide(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, robot, fields, suggested,
-            learning, policy, actions):  # fmt: skip
+def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, robot, fields, learning):
+    """The trial's end for attacker ``robot`` on each of ``fields``: :func:`end_one` in the robot's state then,
+    bootstrapping only after a timeout."""
     for k in range(len(fields)):
-        actions[k] = decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, fields[k],
-                                  robot, suggested[k], learning, policy)  # fmt: skip
-
-
-@njit
-def _end(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, robot, fields, learning):
-    for k in range(len(fields)):
-        end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, fields[k], robot,
-                  learning)  # fmt: skip
+        i = fields[k]
+        state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
+        mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
+        end_one(learner, p, i, state, mask, trial_return[i], outcome[i] == _TIMEOUT, learning)
 
 
 class QTables:
@@ -298,7 +297,6 @@ class QTables:
         q_init: Sequence[np.random.Generator],
         exploration: Sequence[np.random.Generator],
     ) -> None:
-        validate(config, "learner config: ")
         if len(q_init) != len(exploration) or not q_init:
             raise ValueError("one q_init and one exploration generator per table")
         self.config = config
@@ -313,6 +311,17 @@ class QTables:
             self._refill(t)
 
     @property
+    def config(self) -> LearnerConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: LearnerConfig) -> None:
+        """A new config (the learner node's parameters may change at run time): checked, and its :attr:`params` made once."""
+        validate(config, "learner config: ")
+        self._config = config
+        self.params = params(config)
+
+    @property
     def draw_block(self) -> int:
         """Decisions of exploration draws made ahead per table."""
         return _BLOCK
@@ -325,40 +334,6 @@ class QTables:
         """New draws for each of ``tables`` whose block of draws is used up (after its decisions)."""
         for t in np.unique(tables[self.draw_cursor[tables] == _BLOCK]):
             self._refill(int(t))
-
-    def choose(self, tables: np.ndarray, states: np.ndarray, masks: np.ndarray, suggested: np.ndarray) -> np.ndarray:
-        """Equation 4 for each (table, state) among the actions of ``masks``, with the heuristic's action or -1."""
-        tables = np.asarray(tables, dtype=np.int64)
-        actions = np.array([
-            _choose_one(self.q, self.h, t, s, a, m, self.draws, self.draw_cursor, params(self.config), True, True)
-            for t, s, m, a in zip(tables, np.asarray(states, np.int64), np.asarray(masks, np.int64), np.asarray(suggested, np.int64))
-        ], dtype=np.int64)  # fmt: skip
-        self.refill_used_up(tables)
-        return actions
-
-    def heuristic(self, tables: np.ndarray, states: np.ndarray, masks: np.ndarray, suggested: np.ndarray) -> np.ndarray:
-        """H of equation 5, ``(n, n_actions)``: zero but for each suggested available action (-1: none).
-
-        A query: with ``heuristic_update = once`` it reads the kept values and keeps none (a choice does).
-        """
-        h = np.zeros((len(tables), self.n_actions))
-        p = params(self.config)
-        for k, (t, s, m, a) in enumerate(zip(np.asarray(tables, np.int64), np.asarray(states, np.int64),
-                                             np.asarray(masks, np.int64), np.asarray(suggested, np.int64))):  # fmt: skip
-            if availability.is_available(m, a):
-                h[k, a] = _h_value(self.q, self.h, t, s, a, m, p.eta, p.heuristic_update == H_ONCE, False)
-        return h
-
-    def update(self, tables, states, actions, rewards, next_states, next_masks, bootstrap) -> np.ndarray:
-        """Equation 1 for each (table, state, action), the max over ``next_masks``; the TD errors."""
-        c = self.config
-        return np.array([
-            _update_one(self.q, self.updates, t, s, a, r, s2, m2, b, c.alpha, c.gamma)
-            for t, s, a, r, s2, m2, b in zip(np.asarray(tables, np.int64), np.asarray(states, np.int64),
-                                             np.asarray(actions, np.int64), np.asarray(rewards, float),
-                                             np.asarray(next_states, np.int64), np.asarray(next_masks, np.int64),
-                                             np.asarray(bootstrap, bool))
-        ])  # fmt: skip
 
     def draw_state(self) -> dict:
         """What resumes the exploration draws exactly (for checkpoints)."""
@@ -396,7 +371,7 @@ class RobotLearner:
         self.last_td = np.zeros(n)
 
     def arrays(self) -> LearnerArrays:
-        """The arrays a compiled decision (:func:`decide_robot`) reads and writes: this learner's own."""
+        """The arrays a compiled decision (:func:`decide_one`) reads and writes: this learner's own."""
         t = self.tables
         return LearnerArrays(t.q, t.h, t.updates, t.draws, t.draw_cursor, self.pending_state, self.pending_action,
                              self.return_at_decision, self.last_td)  # fmt: skip
@@ -411,17 +386,16 @@ class RobotLearner:
         """
         fields = np.asarray(fields, dtype=np.int64)
         actions = np.empty(len(fields), dtype=np.int64)
-        _decide(self.arrays(), params(self.tables.config), obs.ball, obs.ball_vel, obs.pos, obs.holder,
-                obs.attack_direction, obs.trial_return, self.robot, fields, np.asarray(suggested, np.int64),
-                bool(learning), int(policy), actions)  # fmt: skip
+        decide_robot(self.arrays(), self.tables.params, obs.ball, obs.ball_vel, obs.pos, obs.holder, obs.attack_direction,
+                     obs.trial_return, self.robot, fields, np.asarray(suggested, np.int64), bool(learning), int(policy),
+                     actions)  # fmt: skip
         self.tables.refill_used_up(fields)
         return actions
 
     def end_trial(self, obs, fields: np.ndarray, learning: bool = True) -> None:
         """The terminal update on ``fields`` whose trial ended (bootstrap after a timeout only)."""
-        _end(self.arrays(), params(self.tables.config), obs.ball, obs.ball_vel, obs.pos, obs.holder,
-             obs.attack_direction, obs.trial_return, obs.outcome, self.robot, np.asarray(fields, dtype=np.int64),
-             bool(learning))  # fmt: skip
+        end_robot(self.arrays(), self.tables.params, obs.ball, obs.ball_vel, obs.pos, obs.holder, obs.attack_direction,
+                  obs.trial_return, obs.outcome, self.robot, np.asarray(fields, dtype=np.int64), bool(learning))  # fmt: skip
 
 
 def visit_statistics(updates: np.ndarray, masks_of_states: np.ndarray) -> dict:
