@@ -41,7 +41,7 @@ GENERATOR_INPUTS := tools/gen_msg_constants.py tools/gen_params_yaml.py tools/ma
 	$(wildcard src/cbharl_agents/cbharl_agents/experiment*.py src/cbharl_agents/cbharl_agents/experiment/*.py) \
 	$(wildcard docs/*.md)
 
-.PHONY: all setup build test test-unit test-graph run clean bench-sim experiment ablations sensitivity soak
+.PHONY: all setup build test test-unit test-graph run clean bench-sim experiment extensions ablations sensitivity soak
 
 all: setup
 
@@ -124,6 +124,11 @@ bench-sim: setup
 # The paper's experiment, default (paper) configuration: results/experiment-paper/ (see docs/learners-and-experiment.md).
 experiment: setup
 	$(WSRUN) cbharl-experiment
+
+# The paper's future work: Q(lambda) and SARSA(lambda), plain, with the HAQL rule and with the case base, beside
+# Q-learning, HAQL and CB-HAQL, by the paper's protocol: results/extensions/ (see docs/extensions.md). Prints its wall time.
+extensions: setup
+	$(WSRUN) $(PY) -m cbharl_agents.extensions
 
 # The paper's two ambiguous readings as labelled variants beside the default (H once or at every
 # decision; exploration as P(random) or as equation 2's exploitation threshold): results/ablations/.

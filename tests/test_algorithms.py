@@ -45,18 +45,35 @@ def test_each_record_gives_the_provider_of_its_kind_and_the_engine_decides_by_th
         team = teams.make_team(spec.name, 0, [0], retriever=retriever if spec.needs_cases else None)
         assert team.heuristic.kind == spec.heuristic
         assert (team.tracker is not None) == spec.needs_cases
+        assert all(learner.tables.rule.tolist() == [spec.rule] for learner in team.learners)  # its update rule
+        if spec.in_graph:  # the learner node's
+            assert RobotAgent(spec.name, 0, LearnerConfig(), 1, 0).learner.tables.rule.tolist() == [spec.rule]
+
+
+def test_the_lambda_learners_are_the_paper_s_three_with_traces_and_an_unknown_rule_is_refused():
+    for rule, names in (("watkins_q_lambda", ("q_lambda", "haq_lambda", "cbhaq_lambda")),
+                        ("sarsa_lambda", ("sarsa_lambda", "hasarsa_lambda", "cbhasarsa_lambda"))):  # fmt: skip
+        assert [algorithms.BY_NAME[n].update for n in names] == [rule] * 3
+        assert [algorithms.BY_NAME[n].heuristic for n in names] == [algorithms.BY_NAME[n].heuristic for n in ("q", "haql", "cbhaql")]
+        assert all(algorithms.BY_NAME[n].cases == algorithms.BY_NAME[m].cases for n, m in zip(names, ("q", "haql", "cbhaql")))
+    with pytest.raises(ValueError, match=r"algorithm x: update = 'td' is not one of q_learning, watkins_q_lambda, sarsa_lambda"):
+        algorithms.Algorithm("x", "X", "x", "red", heuristics.NONE, update="td")
 
 
 def test_the_graph_accepts_its_algorithms_and_names_what_is_allowed_otherwise():
     settings_field = {f.name: f for f in dataclasses.fields(LearnerNodeSettings)}["algorithm"]
     assert settings_field.metadata["choices"] == algorithms.GRAPH
-    assert set(algorithms.GRAPH) == {"q", "haql", "cbhaql", "cbr"}
+    lambdas = {"q_lambda", "haq_lambda", "cbhaq_lambda", "sarsa_lambda", "hasarsa_lambda", "cbhasarsa_lambda"}
+    assert set(algorithms.GRAPH) == {"q", "haql", "cbhaql", "cbr"} | lambdas
+    assert set(algorithms.GRAPH_CASES) == {"cbhaql", "cbhaq_lambda", "cbhasarsa_lambda", "cbr"}
     agent = RobotAgent("cbr", 0, LearnerConfig(), 1, 0)
     assert agent.learner is None and agent.needs_cases
     assert RobotAgent("haql", 1, LearnerConfig(), 1, 0).learner is not None
-    with pytest.raises(ValueError, match=r"algorithm 'cbhaql_wrong' is not one of q, haql, cbhaql, cbr"):
+    with pytest.raises(ValueError, match=r"algorithm 'cbhaql_wrong' is not one of q, haql, cbhaql, q_lambda, haq_lambda, "
+                                         r"cbhaq_lambda, sarsa_lambda, hasarsa_lambda, cbhasarsa_lambda, cbr$"):  # fmt: skip
         RobotAgent("cbhaql_wrong", 0, LearnerConfig(), 1, 0)
-    with pytest.raises(ValueError, match=r"algorithm 'sarsa' is not one of q, haql, cbhaql, cbhaql_wrong, cbr, random, rule"):
+    with pytest.raises(ValueError, match=r"algorithm 'sarsa' is not one of q, haql, cbhaql, cbhaql_wrong, q_lambda, .*, cbr, "
+                                         r"random, rule$"):  # fmt: skip
         teams.make_team("sarsa", 0, [0])
 
 

@@ -151,6 +151,9 @@ BAD_PAYLOADS = {
     "kept_heuristic_missing": (lambda arrays: arrays.pop("h"), "entry h is missing"),
     "updates_negative": (lambda arrays: arrays["updates"].__setitem__((0, 3, 2), -1), "entry updates holds -1"),
     "updates_misshapen": (set_entry("updates", np.zeros((1, 2, 8), dtype=np.int64)), "entry updates has shape (1, 2, 8)"),
+    "trace_negative": (lambda arrays: arrays["trace"].__setitem__((0, 3, 2), -0.5), "entry trace holds -0.5"),
+    "trace_count_beyond_the_pairs": (set_entry("trace_count", np.array([10**6])), "entry trace_count holds 1000000"),
+    "traces_missing": (lambda arrays: arrays.pop("trace_pairs"), "entry trace_pairs is missing"),
     # Probe of issue 12, round 3: the learner node's entries of meta.extra, and a trial count no run reaches.
     "trials_beyond_any_run": (set_meta("trials", 10**30), "meta.trials is 1000000000000000000000000000000, expected 0..10000000"),
     "extra_trial_without_ended": (set_meta("extra", {"trial": 2}), "meta.extra.ended is 'None', expected true or false"),
@@ -272,9 +275,10 @@ def play_agents(agents, batch: SoccerBatch, ticks: int | None = None, trials: in
             batch.reset()
 
 
-@pytest.mark.parametrize("algorithm", ["q", "haql"])
+@pytest.mark.parametrize("algorithm", ["q", "haql", "haq_lambda", "sarsa_lambda"])
 def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
-    """Stop mid-trial, save both robots, restore into fresh agents, go on: the same trials and tables."""
+    """Stop mid-trial, save both robots, restore into fresh agents, go on: the same trials and tables (the lambda
+    learners' checkpoints carry the trial's eligibility traces)."""
     trials = 12
 
     def fresh():
@@ -290,6 +294,8 @@ def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
     batch.reset()
     first = play_agents(agents, batch, ticks=1234)  # stops inside a trial
     assert 0 < len(first) < trials and any(a.learner.pending_state[0] >= 0 for a in agents)
+    if "lambda" in algorithm:
+        assert any(a.learner.trace_count[0] > 0 for a in agents)  # traces to carry
     for robot, agent in enumerate(agents):
         checkpoint.save(tmp_path / f"{robot}.ckpt", agent.learner, algorithm=algorithm, seed=SEED, session=SESSION,
                         config=LearnerConfig(), trials=agent.trials)  # fmt: skip
@@ -312,7 +318,7 @@ def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
 
 def test_agents_equal_the_in_process_team():
     """The node's per-robot agents (B = 1) make the in-process team's decisions and updates."""
-    for algorithm in ("q", "haql"):
+    for algorithm in ("q", "haql", "q_lambda", "hasarsa_lambda"):
         team = teams.make_team(algorithm, SEED, [SESSION])
         expected = teams.play(SoccerBatch(SimConfig(), SEED, [SESSION]), team, 8)[0].tolist()
         agents = [RobotAgent(algorithm, robot, LearnerConfig(), SEED, SESSION) for robot in (0, 1)]

@@ -64,11 +64,15 @@ def _play_recorded(batch: SoccerBatch, team, trials: int) -> dict[str, np.ndarra
     return {"outcome": play(batch, team, trials, record), "ticks": ticks, "decisions": decisions}
 
 
-def test_engine_equals_lockstep_play_bit_for_bit(retriever):
-    """Compiled decisions, Python decisions and teams.play give the same trials, Q-tables, draws and bookkeeping."""
+@pytest.mark.parametrize("algorithms", ["q,haql,cbhaql", "q_lambda,haq_lambda,cbhaq_lambda",
+                                        "sarsa_lambda,hasarsa_lambda,cbhasarsa_lambda"])  # fmt: skip
+def test_engine_equals_lockstep_play_bit_for_bit(retriever, algorithms):
+    """Compiled decisions, Python decisions and teams.play give the same trials, Q-tables, draws and bookkeeping
+    (the eligibility traces of the lambda learners included)."""
+    config = dataclasses.replace(TINY, algorithms=algorithms)
     sessions = [0, 1, 2]
-    compiled = ex.run_learning(TINY, sessions, retriever=retriever, compiled=True)
-    python = ex.run_learning(TINY, sessions, retriever=retriever, compiled=False)
+    compiled = ex.run_learning(config, sessions, retriever=retriever, compiled=True)
+    python = ex.run_learning(config, sessions, retriever=retriever, compiled=False)
     for phase in ("train", *ex.READINGS):
         for k in ("outcome", "ticks", "decisions"):
             assert np.array_equal(getattr(compiled["records"][phase], k), getattr(python["records"][phase], k)), (phase, k)
@@ -77,14 +81,14 @@ def test_engine_equals_lockstep_play_bit_for_bit(retriever):
     # The run uses up blocks of exploration draws, so their refills are compared too.
     decisions = sum(compiled["records"][phase].decisions.sum(axis=1) for phase in ("train", "trained"))
     assert decisions.min() > 2 * compiled["learners"][0].tables.draw_block
-    for k, algorithm in enumerate(TINY.algorithm_list()):
-        batch = SoccerBatch(SimConfig(), TINY.seed, sessions)
-        team = make_team(algorithm, TINY.seed, sessions, retriever=retriever)
-        references = {"train": _play_recorded(batch, team, TINY.trials)}
+    for k, algorithm in enumerate(config.algorithm_list()):
+        batch = SoccerBatch(SimConfig(), config.seed, sessions)
+        team = make_team(algorithm, config.seed, sessions, retriever=retriever)
+        references = {"train": _play_recorded(batch, team, config.trials)}
         team.learning = False
         for reading in ex.READINGS:
             team.policy = ex.READING_POLICY[reading]
-            references[reading] = _play_recorded(batch, team, TINY.evaluation_trials)
+            references[reading] = _play_recorded(batch, team, config.evaluation_trials)
         rows = slice(k * len(sessions), (k + 1) * len(sessions))
         for phase, reference in references.items():
             for key, values in reference.items():
@@ -92,6 +96,8 @@ def test_engine_equals_lockstep_play_bit_for_bit(retriever):
         for robot in range(2):
             ours, theirs = _learner_state(compiled["learners"][robot]), _learner_state(team.learners[robot])
             assert all(np.array_equal(x[rows], y) for x, y in zip(ours, theirs)), algorithm
+    if algorithms != TINY.algorithms:
+        return  # the baselines do not learn: once is enough
     baselines = {"cbr": make_team("cbr", TINY.seed, sessions, retriever=retriever), "rule": ex.RuleTeam()}
     for name, team in baselines.items():
         engine = ex.run_baseline(name, TINY, sessions, [3, 3, 3], retriever=retriever)
@@ -183,7 +189,7 @@ def _synthetic_raw(config: ex.ExperimentConfig, goal_rates: dict[str, float], ou
     learning = {
         a: {"train": {"outcome": outcomes((S, config.trials), goal_rates[a], out_rates[a])}}
         | {reading: {"outcome": outcomes((S, config.evaluation_trials), goal_rates[a], out_rates[a])} for reading in ex.READINGS}
-        for a in ex.LEARNING
+        for a in ex.LEARNING if a in goal_rates
     }
     baselines = {b: {"outcome": outcomes((S, 20), goal_rates.get(b, 0.1), 0.3)} for b in ex.BASELINES}
     return {"learning": learning, "baselines": baselines}
@@ -225,10 +231,13 @@ def test_config_checks_and_presets():
     assert ex.baseline_trials_per_session(500, 25) == [20] * 25
     assert ex.baseline_trials_per_session(7, 3) == [3, 2, 2]
     # Any plan covers each (algorithm, session) once.
-    for workers in (1, 2, 5):
-        jobs = ex.plan_jobs(paper, workers)
-        covered = sorted((a, s) for j in jobs if j.algorithms != ex.BASELINES for a in j.algorithms for s in j.sessions)
-        assert covered == sorted((a, s) for a in ex.LEARNING for s in range(25))
+    every = dataclasses.replace(paper, algorithms=",".join(ex.LEARNING))  # the lambda learners too (make extensions)
+    for config in (paper, every):
+        for workers in (1, 2, 5):
+            jobs = ex.plan_jobs(config, workers)
+            covered = sorted((a, s) for j in jobs if j.algorithms != ex.BASELINES for a in j.algorithms for s in j.sessions)
+            assert covered == sorted((a, s) for a in config.algorithm_list() for s in range(25))
+            assert all(len(set(j.algorithms) & set(ex.CASE_LEARNING)) <= 1 for j in jobs)  # one case tracker a job
 
 
 def test_cb_haql_on_the_wrong_case_base_runs_on_its_own_cases(retriever):

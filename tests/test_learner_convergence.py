@@ -164,19 +164,22 @@ def _play(arrays, p, suggestions, env_draws, trial, trial_return, n_decisions):
 
 
 @functools.cache
-def _learn(heuristic: str | None, heuristic_update: str = "every_decision", seed: int = 2009) -> QTables:
-    """A table learned on the chain over :data:`DECISIONS` decisions with the :data:`HEURISTICS` one (None: Q-learning)
-    and the default config otherwise; its QTables (one run per argument, shared by the tests: read only)."""
-    config = dataclasses.replace(LearnerConfig(), heuristic_update=heuristic_update)
+def _learn(heuristic: str | None, heuristic_update: str = "every_decision", seed: int = 2009, update: str = "q_learning",
+           trace_lambda: float = 0.9, decisions: int = DECISIONS) -> QTables:  # fmt: skip
+    """A table learned on the chain over ``decisions`` decisions with the :data:`HEURISTICS` one (None: no heuristic)
+    and the update rule ``update`` (``learner.UPDATE_RULES``), the default config otherwise; its QTables (one run
+    per argument, shared by the tests: read only)."""
+    config = dataclasses.replace(LearnerConfig(), heuristic_update=heuristic_update, trace_lambda=trace_lambda)
     suggestions = _fixed([NO_SUGGESTION] * N_STATES) if heuristic is None else HEURISTICS[heuristic]
     assert learner.Params._fields[0] == "alpha"
-    tables = QTables(config, N_STATES, N_ACTIONS, [np.random.default_rng([seed, 0])], [np.random.default_rng([seed, 1])])
+    tables = QTables(config, N_STATES, N_ACTIONS, [np.random.default_rng([seed, 0])], [np.random.default_rng([seed, 1])],
+                     [learner.UPDATE_RULES[update]])  # fmt: skip
     tables.q[0, ~AVAILABLE] = TRAP
     arrays, p = RobotLearner(tables, 0).arrays(), tables.params
-    env_draws = np.random.default_rng([seed, 2]).random(2 * DECISIONS)  # one per decision, one per trial's start
+    env_draws = np.random.default_rng([seed, 2]).random(2 * decisions)  # one per decision, one per trial's start
     trial, trial_return, table = np.array([-1, 0, 0, 0]), np.zeros(1), np.array([0])
-    while trial[2] < DECISIONS:
-        _play(arrays, p, suggestions, env_draws, trial, trial_return, DECISIONS)
+    while trial[2] < decisions:
+        _play(arrays, p, suggestions, env_draws, trial, trial_return, decisions)
         tables.refill_used_up(table)
     return tables
 

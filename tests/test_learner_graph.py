@@ -19,7 +19,7 @@ graphs' UDP.
   trials it is paused, and once the other runs are over, SIGINT to the launcher: every
   node stops on its SIGINT (the launcher needs no SIGTERM or SIGKILL), every
   checkpoint loads.
-* ``eq_<algorithm>``: 50 lockstep trials of q, haql, cbhaql and cbr, which must equal
+* ``eq_<algorithm>``: 50 lockstep trials of q, haql, cbhaql, cbr and hasarsa_lambda, which must equal
   ``teams.make_team`` + ``teams.play`` in-process (outcomes; final Q-tables from the
   learners' checkpoints), with zero retrieval timeouts.
 * ``eq_composed``: CB-HAQL with ``--compose --executor events`` (every node in one
@@ -77,7 +77,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
 
 SEED = 3
 EQ_TRIALS = 20
-ALGORITHMS = ("q", "haql", "cbhaql", "cbr")
+ALGORITHMS = ("q", "haql", "cbhaql", "cbr", "hasarsa_lambda")  # the last: one of the lambda learners (traces, SARSA's order)
 MAIN_TRIALS = 20
 RESUME_AFTER = 10  # trials before learner attacker1 of eq_resume is stopped
 DIE_AFTER = 5

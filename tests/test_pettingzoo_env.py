@@ -9,6 +9,9 @@ import pytest
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from cbharl_agents import encoder
+from cbharl_agents import learner as learner_core
+from cbharl_agents.learner import LearnerConfig, RobotLearner
+from cbharl_agents.teams import make_team, play, robot_tables
 from cbharl_sim import render
 from cbharl_sim.config import SimConfig
 from cbharl_sim.pettingzoo_env import AGENTS, OBSERVATION_SIZE, parallel_env
@@ -122,3 +125,40 @@ def test_bad_arguments_stop_with_one_line_naming_them():
     env.reset(seed=0)
     with pytest.raises(ValueError, match=r"attacker1: action 9 is not allowed: expected an integer 0\.\.7"):
         env.step({"attacker1": 9, "attacker2": int(Action.WAIT)})
+
+
+@pytest.mark.parametrize("algorithm", ["q_lambda", "sarsa_lambda"])
+def test_a_lambda_learner_playing_the_env_learns_as_the_in_process_team(algorithm):
+    """The learner's own decision step fed from the env (its ``state``, ``action_mask``, rewards summed since the
+    trial's start, truncation = bootstrap) plays and learns as :func:`teams.play` on the same seed: the same
+    outcomes and Q-tables."""
+    seed, trials = 7, 6
+    team = make_team(algorithm, seed, [0])
+    expected = play(SoccerBatch(SimConfig(), seed, [0]), team, trials)[0].tolist()
+    learners = [RobotLearner(robot_tables(LearnerConfig(), seed, [0], robot, [algorithm]), robot) for robot in (0, 1)]
+    env = parallel_env(state_encoder=encoder)
+    bits = lambda mask: int(np.sum(mask.astype(np.int64) << np.arange(len(mask))))  # noqa: E731
+    outcomes = []
+    for trial in range(trials):
+        obs, infos = env.reset(seed=seed) if trial == 0 else env.reset()
+        total = 0.0
+        while env.agents:
+            actions = {agent: 0 for agent in env.agents}
+            for robot, agent in enumerate(AGENTS):
+                if infos[agent]["must_decide"]:
+                    lrn = learners[robot]
+                    actions[agent] = int(learner_core.decide_one(
+                        lrn.arrays(), lrn.tables.params, 0, int(obs[agent]["state"]), bits(obs[agent]["action_mask"]),
+                        total, -1, True, learner_core.POLICY_EQUATION_4))  # fmt: skip
+                    lrn.tables.refill_used_up(np.array([0]))
+            obs, rewards, terminations, truncations, infos = env.step(actions)
+            total += rewards[AGENTS[0]]
+        for robot, agent in enumerate(AGENTS):
+            lrn = learners[robot]
+            learner_core.end_one(lrn.arrays(), lrn.tables.params, 0, int(obs[agent]["state"]),
+                                 bits(obs[agent]["action_mask"]), total, bool(truncations[agent]), True)  # fmt: skip
+        outcomes.append(int(Outcome[infos[AGENTS[0]]["outcome"].upper()]))
+    assert outcomes == expected and len(set(outcomes)) > 1
+    for robot in (0, 1):
+        assert np.array_equal(learners[robot].tables.q, team.learners[robot].tables.q)
+        assert learners[robot].tables.updates.sum() > trials  # it learned

@@ -160,3 +160,18 @@ def test_a_sweep_file_that_is_not_a_regular_file_is_refused(tmp_path, capsys):
     os.mkfifo(fifo)  # reading it would wait for a writer forever
     assert sweep.main([str(fifo), "--results-dir", str(tmp_path)]) == 2
     assert capsys.readouterr().err == f"cbharl-sweep: {fifo}: is a FIFO; expected a regular file\n"
+
+
+def test_a_sweep_takes_the_lambda_learners_and_their_settings(tmp_path):
+    (tmp_path / "sweep.yaml").write_text(
+        "experiment: {preset: small, algorithms: 'q_lambda,cbhaq_lambda,sarsa_lambda'}\n"
+        "grid: {learner.trace_lambda: [0.0, 0.9], learner.traces: [replacing, accumulating]}\n"
+        "heatmap: cbhaq_lambda\n"
+    )
+    spec = sweep.load_sweep(tmp_path / "sweep.yaml")
+    assert len(spec.cells) == 4
+    assert {(c.learner_config.trace_lambda, c.learner_config.traces) for c in spec.cells} == {
+        (0.0, "replacing"), (0.0, "accumulating"), (0.9, "replacing"), (0.9, "accumulating")}
+    assert all(c.config.algorithm_list() == ("q_lambda", "cbhaq_lambda", "sarsa_lambda") for c in spec.cells)
+    jobs = experiment.plan_jobs(spec.cells[0].config, sweep.plan_width(len(spec.cells), 2))
+    assert {a for job in jobs for a in job.algorithms} >= {"q_lambda", "cbhaq_lambda", "sarsa_lambda"}

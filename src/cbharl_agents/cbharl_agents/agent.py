@@ -132,7 +132,7 @@ class RobotAgent:
         self.session = int(session)
         self.learner: RobotLearner | None = None
         if self.spec.learns:
-            self.learner = RobotLearner(robot_tables(config, seed, [session], robot), robot)
+            self.learner = RobotLearner(robot_tables(config, seed, [session], robot, [algorithm]), robot)
         # A case-based heuristic's suggestion comes from the retrieval service, with the state.
         self._heuristic = self.spec.provider() if self.spec.learns and not self.spec.needs_cases else None
         self.trials = 0  # trials finished (terminal update made), resumes included
@@ -197,7 +197,7 @@ class RobotAgent:
     def abandon_trial(self) -> None:
         """Forget the current trial without an update (its end was never seen: a restarted simulator)."""
         if self.learner is not None:
-            self.learner.pending_state[:] = -1
+            self.learner.forget_trial()
         self.stats = TrialStats()
 
     def warm_up(self) -> None:

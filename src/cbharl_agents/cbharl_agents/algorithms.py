@@ -3,9 +3,9 @@
 The teams (:func:`cbharl_agents.teams.make_team`), the experiment's protocol and
 engine, the learner node (:class:`cbharl_agents.agent.RobotAgent`, its
 ``algorithm`` parameter) and the launcher read these records. The learners
-differ only by their heuristic provider (:mod:`cbharl_agents.heuristics`), so a
-new learner is one record naming its provider; a new provider is one class in
-that module.
+differ by their heuristic provider (:mod:`cbharl_agents.heuristics`) and their
+update rule (:data:`cbharl_agents.learner.UPDATE_RULES`), so a new learner is one
+record naming both; a new provider is one class in that module.
 
 Pure Python.
 """
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from cbharl_agents import heuristics
+from cbharl_agents import heuristics, learner
 
 #: Where an algorithm's cases come from: the shipped case base, or the shipped wrong one (the paper's
 #: "wrong cases" experiment; a run may name another file for it).
@@ -32,6 +32,11 @@ class Algorithm:
     heuristic: int | None  # the learner's heuristic provider (heuristics.NONE, RULE, CASES); None: it does not learn
     cases: str | None = None  # CASES_SHIPPED or CASES_WRONG: it asks a case base at every decision
     in_graph: bool = True  # a learner node (and cbharl-launch) can run it
+    update: str = "q_learning"  # the learner's update rule, a name of learner.UPDATE_RULES (one-step Q, Q(lambda), SARSA(lambda))
+
+    def __post_init__(self) -> None:
+        if self.update not in learner.UPDATE_RULES:
+            raise ValueError(f"algorithm {self.name}: update = {self.update!r} is not one of {', '.join(learner.UPDATE_RULES)}")
 
     @property
     def learns(self) -> bool:
@@ -40,6 +45,11 @@ class Algorithm:
     @property
     def needs_cases(self) -> bool:
         return self.cases is not None
+
+    @property
+    def rule(self) -> int:
+        """The update rule as the learner's tables hold it (``learner.RULE_*``)."""
+        return learner.UPDATE_RULES[self.update]
 
     def provider(self, tracker=None):
         """The learner's heuristic provider (``tracker``: the team's case tracker, for the case-based one)."""
@@ -55,6 +65,17 @@ REGISTRY = (
     Algorithm("cbhaql", "CB-HAQL", "case-based heuristics", "tab:green", heuristics.CASES, CASES_SHIPPED),
     Algorithm("cbhaql_wrong", "CB-HAQL wrong cases", "CB-HAQL on the wrong case base", "tab:olive", heuristics.CASES,
               CASES_WRONG, in_graph=False),  # fmt: skip  (the graph runs it as cbhaql with the wrong case file)
+    # The paper's future work: its three learners with eligibility traces (learner.py: Watkins' Q(lambda), SARSA(lambda)).
+    Algorithm("q_lambda", "Q(λ)", "Watkins' Q(lambda)", "tab:brown", heuristics.NONE, update="watkins_q_lambda"),
+    Algorithm("haq_lambda", "HA-Q(λ)", "Watkins' Q(lambda) with the HAQL rule", "navy", heuristics.RULE,
+              update="watkins_q_lambda"),  # fmt: skip
+    Algorithm("cbhaq_lambda", "CB-HA-Q(λ)", "Watkins' Q(lambda) with case-based heuristics", "yellowgreen", heuristics.CASES,
+              CASES_SHIPPED, update="watkins_q_lambda"),  # fmt: skip
+    Algorithm("sarsa_lambda", "SARSA(λ)", "SARSA(lambda)", "tab:orange", heuristics.NONE, update="sarsa_lambda"),
+    Algorithm("hasarsa_lambda", "HA-SARSA(λ)", "SARSA(lambda) with the HAQL rule", "tab:cyan", heuristics.RULE,
+              update="sarsa_lambda"),  # fmt: skip
+    Algorithm("cbhasarsa_lambda", "CB-HA-SARSA(λ)", "SARSA(lambda) with case-based heuristics", "darkgreen",
+              heuristics.CASES, CASES_SHIPPED, update="sarsa_lambda"),  # fmt: skip
     Algorithm("cbr", "CBR", "cases alone (no learning)", "black", None, CASES_SHIPPED),
     Algorithm("random", "random policy", "a uniformly random available action", "tab:gray", None, in_graph=False),
     Algorithm("rule", "HAQL rule alone", "the HAQL rule's play, no learning", "tab:purple", None, in_graph=False),

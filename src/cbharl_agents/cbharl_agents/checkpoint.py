@@ -4,7 +4,8 @@ A checkpoint holds everything that makes a resumed run equal an uninterrupted on
 (domain notes, "Seeds"): the robot's Q-tables, the state of its exploration draws
 (:meth:`~cbharl_agents.learner.QTables.draw_state`), the semi-MDP bookkeeping of its
 :class:`~cbharl_agents.learner.RobotLearner` (pending state and action, the trial's
-return when that decision was made, last TD error), the number of trials learned, and what the
+return when that decision was made, last TD error, the trial's eligibility traces of
+SARSA(lambda) and Q(lambda)), the number of trials learned, and what the
 run was: algorithm, learner config, seed, session, robot, git commit. A caller may add
 its own JSON-able ``extra`` (the learner node keeps the decision it last answered).
 
@@ -49,7 +50,7 @@ from cbharl_framework.settings import SettingError, build
 from cbharl_sim.vocabulary import N_ACTIONS, OUTCOME_REWARD
 
 FORMAT = "cbharl-checkpoint"
-VERSION = 3  # 2: the kept heuristic values and the update counts; 3: return_at_decision for the reward summed
+VERSION = 4  # 2: the kept heuristic values and the update counts; 3: return_at_decision for the reward summed; 4: traces
 #: The most trials a checkpoint may say it learned (the simulator's max_trials allows no more).
 MAX_TRIALS = 10_000_000
 _MAX_HEADER = 4096  # bytes: a longer first line is not a checkpoint header
@@ -74,6 +75,9 @@ class Checkpoint:
     pending_action: np.ndarray
     return_at_decision: np.ndarray
     last_td: np.ndarray
+    trace: np.ndarray  # the trial's eligibility traces (RobotLearner.trace), and the pairs that have one
+    trace_pairs: np.ndarray
+    trace_count: np.ndarray
 
     @property
     def trials(self) -> int:
@@ -98,6 +102,9 @@ class Checkpoint:
         learner.pending_action[:] = self.pending_action
         learner.return_at_decision[:] = self.return_at_decision
         learner.last_td[:] = self.last_td
+        learner.trace[...] = self.trace
+        learner.trace_pairs[...] = self.trace_pairs
+        learner.trace_count[:] = self.trace_count
 
 
 def _identity(algorithm: str, seed: int, session: int, robot: int, config: LearnerConfig) -> dict:
@@ -143,6 +150,9 @@ def checkpoint_bytes(
         pending_action=learner.pending_action,
         return_at_decision=learner.return_at_decision,
         last_td=learner.last_td,
+        trace=learner.trace,
+        trace_pairs=learner.trace_pairs,
+        trace_count=learner.trace_count,
     )
     payload = buffer.getvalue()
     header = {"format": FORMAT, "version": VERSION, "sha256": hashlib.sha256(payload).hexdigest(), "payload_bytes": len(payload)}
@@ -160,6 +170,9 @@ _ARRAYS = (
     ("pending_action", True, "an action"),
     ("return_at_decision", False, "finite"),
     ("last_td", False, "finite"),
+    ("trace", False, ">= 0"),
+    ("trace_pairs", True, "a (state, action) pair's index, state * actions + action"),
+    ("trace_count", True, "in 0..states * actions"),
 )
 #: Trials a table may count without an update: each trial ends with one (both attackers decide at its start),
 #: but for a trial a learner was restarted in, whose decision its checkpoint did not hold; far more than a run restarts.
@@ -225,7 +238,8 @@ def _check_payload(arrays: dict, meta: Any) -> LearnerConfig:
         raise ValueError(f"entry q has shape {q.shape}, expected (tables, states, actions)")
     tables, states, actions = q.shape
     expected = {"draws": (tables, draws.shape[1] if draws.ndim == 3 else -1, 2), "cursor": (tables,), "pending_state": (tables,),
-                "pending_action": (tables,), "return_at_decision": (tables,), "last_td": (tables,), "h": q.shape, "updates": q.shape}  # fmt: skip
+                "pending_action": (tables,), "return_at_decision": (tables,), "last_td": (tables,), "h": q.shape, "updates": q.shape,
+                "trace": q.shape, "trace_pairs": (tables, states * actions), "trace_count": (tables,)}  # fmt: skip
     for name, shape in expected.items():
         if arrays[name].shape != shape:
             raise ValueError(f"entry {name} has shape {arrays[name].shape}, expected {shape} for {tables} tables")
@@ -233,7 +247,8 @@ def _check_payload(arrays: dict, meta: Any) -> LearnerConfig:
         raise ValueError(f"meta.generators holds {len(meta['generators'])} generator states, expected {tables}")
     bounds = {"q": None, "h": None, "updates": (0, np.inf), "return_at_decision": None, "last_td": None,
               "draws": (0.0, np.nextafter(1.0, 0.0)),
-              "cursor": (0, draws.shape[1]), "pending_state": (-1, states - 1), "pending_action": (0, actions - 1)}  # fmt: skip
+              "cursor": (0, draws.shape[1]), "pending_state": (-1, states - 1), "pending_action": (0, actions - 1),
+              "trace": (0.0, np.inf), "trace_pairs": (0, states * actions - 1), "trace_count": (0, states * actions)}  # fmt: skip
     for name, _, allowed in _ARRAYS:
         values, limits = arrays[name], bounds[name]
         bad = np.isinf(values) if name == "h" else ~np.isfinite(values)
@@ -348,4 +363,7 @@ def load(
         pending_action=arrays["pending_action"],
         return_at_decision=arrays["return_at_decision"],
         last_td=arrays["last_td"],
+        trace=arrays["trace"],
+        trace_pairs=arrays["trace_pairs"],
+        trace_count=arrays["trace_count"],
     )

@@ -1,4 +1,4 @@
-"""The learner of every algorithm: tabular Q-learning with an injected heuristic (Q-learning, HAQL, CB-HAQL).
+"""The learner of every algorithm: tabular Q-learning, Q(lambda) or SARSA(lambda) with an injected heuristic.
 
 The paper's equations as the code computes them, each beside the function that does
 it. Macro-actions make the task a semi-MDP (domain notes, decided): the steps are a
@@ -26,8 +26,39 @@ over it and takes the first action on a tie.
   and ``H = 0`` for every other action. No suggestion (-1, Q-learning, or no case) or an
   unavailable one is ``H = 0``: equation 4 is then equation 2.
 
-The algorithms differ only by the heuristic's suggestion (:mod:`cbharl_agents.heuristics`),
+The paper's algorithms differ only by the heuristic's suggestion (:mod:`cbharl_agents.heuristics`),
 which acts in the choice alone: what Q learns is Q-learning's (off-policy).
+
+The paper's future work, its learners with eligibility traces (each table's update rule,
+``RULE_*``, from its :class:`~cbharl_agents.algorithms.Algorithm` record; the choice is
+equations 2, 4 and 5 as above, the heuristic in the choice only, as in HAQL). With ``R``,
+``s'`` and ``A(s')`` as in equation 1 and ``e`` the trial's traces (:func:`_trace_update`,
+:func:`_decay_traces`), a decision in ``s'`` for the previous one ``(s, a)``:
+
+* Watkins' Q(lambda): ``delta = R + gamma max_{a' in A(s')} Q(s', a') - Q(s, a)``, then the
+  trace of ``(s, a)`` is set to 1 (``traces = replacing``) or raised by 1 (``accumulating``),
+  ``Q(x) <- Q(x) + alpha delta e(x)`` for every pair ``x`` with a trace, and the choice
+  ``a'`` is made; then ``e <- gamma lambda e`` if ``a'`` is greedy on Q (``Q(s', a') = max``,
+  a tie included), else ``e <- 0``: Watkins' cut, after an exploration and after a suggestion
+  that equation 4 took against Q's argmax.
+* SARSA(lambda): the choice ``a'`` first, then ``delta = R + gamma Q(s', a') - Q(s, a)``, the
+  same trace and ``Q`` steps, and ``e <- gamma lambda e`` always (on-policy: no cut).
+* At a trial's end, ``delta`` without the ``gamma`` term, but for a timeout: Q(lambda) then
+  bootstraps from ``max Q(s', .)``, SARSA(lambda), which has no next action, from the value of
+  equation 2's policy on Q, ``(1 - e) max_{A(s')} Q(s', .) + e mean_{A(s')} Q(s', .)`` (``e`` the
+  probability of a random action; :func:`_epsilon_greedy_value`). The traces then end.
+
+gamma and the trace decay apply once per decision (the semi-MDP above); ``lambda = 0`` is the
+one-step learner (for Q(lambda), bit for bit Q-learning). The default ``trace_lambda = 0.9``,
+decided before any run: with gamma = 0.9 a trace falls to ``0.81^k`` after ``k`` decisions, so
+the credit of a goal reaches back the few macro-actions of a typical attack (half of it after
+3 to 4 decisions) rather than one, which is what traces are for here, while the 20 % of
+exploring choices (each a Watkins cut) keep Q(lambda)'s traces short anyway; it is also the
+common choice of the literature (Sutton and Barto's examples use 0.9). Replacing traces by
+default: Singh and Sutton (1996, "Reinforcement learning with replacing eligibility
+traces") show accumulating traces inflating the credit of states revisited within a trial,
+which the macro-actions do here (a robot that waits or supports stays in its state), and
+replacing ones learning faster and more reliably in such tabular tasks.
 
 Two readings of the paper are settings (:class:`LearnerConfig`), each with its
 ablation (``make ablations``):
@@ -87,6 +118,13 @@ H_EVERY_DECISION, H_ONCE = 1.0, 2.0
 HEURISTIC_UPDATE = {"every_decision": H_EVERY_DECISION, "once": H_ONCE}
 EXPLORE_RANDOM_PROBABILITY, EXPLORE_EXPLOITATION_THRESHOLD = 1.0, 2.0
 EXPLORATION_MEANING = {"random_probability": EXPLORE_RANDOM_PROBABILITY, "exploitation_threshold": EXPLORE_EXPLOITATION_THRESHOLD}
+TRACES_REPLACING, TRACES_ACCUMULATING = 1.0, 2.0
+TRACES = {"replacing": TRACES_REPLACING, "accumulating": TRACES_ACCUMULATING}
+
+#: The update rules, by the name an :class:`~cbharl_agents.algorithms.Algorithm` record gives (a table's
+#: ``rule``): one-step Q-learning (equation 1), Watkins' Q(lambda), SARSA(lambda).
+RULE_Q, RULE_WATKINS, RULE_SARSA = 0, 1, 2
+UPDATE_RULES = {"q_learning": RULE_Q, "watkins_q_lambda": RULE_WATKINS, "sarsa_lambda": RULE_SARSA}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -109,13 +147,21 @@ class LearnerConfig:
         "exploitation_threshold: equation 2 literally, greedy if q <= exploration (random with 1 - exploration)",
         choices=tuple(EXPLORATION_MEANING),
     )
+    trace_lambda: float = setting(
+        0.9, "lambda of SARSA(lambda) and Q(lambda): a pair's eligibility trace falls by gamma * lambda per decision "
+        "(0: the one-step learners); the one-step Q-learners ignore it", low=0.0, high=1.0,
+    )  # fmt: skip
+    traces: str = setting(
+        "replacing", "SARSA(lambda) and Q(lambda): replacing: a visited pair's trace is set to 1 (Singh and Sutton 1996); "
+        "accumulating: 1 is added to it", choices=tuple(TRACES),
+    )  # fmt: skip
 
 
 #: The config as numba reads it (a namedtuple of floats, one per LearnerConfig field; a
 #: choice setting as its value's code in :data:`CHOICE_CODES`).
 Params = collections.namedtuple("Params", [f.name for f in dataclasses.fields(LearnerConfig)])
 #: The code of each value of each choice setting, by name (so the order of a setting's choices means nothing).
-CHOICE_CODES = {"heuristic_update": HEURISTIC_UPDATE, "exploration_meaning": EXPLORATION_MEANING}
+CHOICE_CODES = {"heuristic_update": HEURISTIC_UPDATE, "exploration_meaning": EXPLORATION_MEANING, "traces": TRACES}
 
 #: How a decision chooses: training and the three evaluation readings of Table 4.
 POLICY_EQUATION_4 = 0  # equation 4 with exploration (training; reading B, "as trained")
@@ -131,10 +177,14 @@ def params(config: LearnerConfig) -> Params:
 
 #: What a decision reads and writes of a :class:`RobotLearner` (its own arrays, not copies), for numba:
 #: the Q-tables, the kept heuristic values (NaN: not computed yet), the updates per (state, action),
-#: the exploration draws, and the semi-MDP bookkeeping (the pending decision, and the trial's
+#: the exploration draws, each table's update rule (``RULE_*``), its eligibility traces (a table of them,
+#: and the list of the pairs whose trace is not zero, ``trace_count`` of them, as flat indices
+#: ``state * n_actions + action``), and the semi-MDP bookkeeping (the pending decision, and the trial's
 #: return when it was made: its reward is the return at the next decision minus this).
 LearnerArrays = collections.namedtuple(
-    "LearnerArrays", "q h updates draws draw_cursor pending_state pending_action return_at_decision last_td"
+    "LearnerArrays",
+    "q h updates draws draw_cursor rule trace trace_pairs trace_count pending_state pending_action return_at_decision "
+    "last_td",
 )
 
 
@@ -207,23 +257,75 @@ def _q_update(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, alp
 
 
 @njit
+def _epsilon_greedy_value(row, mask, p):
+    """The value of a state under equation 2's policy on its Q ``row``: ``(1 - e) max + e mean`` over the actions
+    of ``mask``, ``e`` the probability of a random action (SARSA(lambda)'s bootstrap at a timeout)."""
+    total, n = 0.0, 0
+    for a in range(len(row)):
+        if (mask >> a) & 1:
+            total += row[a]
+            n += 1
+    e = 1.0 - p.exploration if p.exploration_meaning == EXPLORE_EXPLOITATION_THRESHOLD else p.exploration
+    return (1.0 - e) * _best(row, mask)[1] + e * total / n
+
+
+@njit
+def _trace_update(learner, p, t, s, a, td):
+    """The TD error ``td`` of (s, a) spread along table ``t``'s traces: the trace of (s, a) set to 1 (replacing) or
+    raised by 1 (accumulating), then ``Q(x) += alpha td e(x)`` for every pair x with a trace."""
+    trace, pairs, n_actions = learner.trace, learner.trace_pairs, learner.q.shape[2]
+    e = trace[t, s, a]
+    if e == 0.0:
+        pairs[t, learner.trace_count[t]] = s * n_actions + a
+        learner.trace_count[t] += 1
+    trace[t, s, a] = 1.0 if p.traces == TRACES_REPLACING else e + 1.0
+    for k in range(learner.trace_count[t]):
+        x = pairs[t, k]
+        learner.q[t, x // n_actions, x % n_actions] += p.alpha * td * trace[t, x // n_actions, x % n_actions]
+    learner.updates[t, s, a] += 1
+
+
+@njit
+def _decay_traces(learner, t, factor):
+    """Every trace of table ``t`` times ``factor`` (gamma lambda once per decision; 0: Watkins' cut); the pairs
+    whose trace is then zero leave the list."""
+    trace, pairs, n_actions = learner.trace, learner.trace_pairs, learner.q.shape[2]
+    kept = 0
+    for k in range(learner.trace_count[t]):
+        x = pairs[t, k]
+        e = trace[t, x // n_actions, x % n_actions] * factor
+        trace[t, x // n_actions, x % n_actions] = e
+        if e != 0.0:
+            pairs[t, kept] = x
+            kept += 1
+    learner.trace_count[t] = kept
+
+
+@njit
 def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, policy):
     """One decision of a :class:`RobotLearner` on table ``t`` (field ``t``), in ``state``; the action.
 
-    With ``learning``, equation 1 for the pending decision on the reward since it
-    was made (the field's ``trial_return`` now minus then); then the choice among
-    the actions of ``mask`` by ``policy`` (``POLICY_*``): equation 4 with the
-    heuristic's ``suggested`` action or -1, with exploration (two draws) or without;
-    or greedy on Q (no draws). The decision becomes the pending one. ``learner`` is
-    :class:`LearnerArrays`, ``p`` :class:`Params`. A table whose draws this uses up
-    needs :meth:`QTables.refill_used_up` before its next decision.
+    With ``learning``, the pending decision's update on the reward since it was
+    made (the field's ``trial_return`` now minus then), by the table's rule:
+    equation 1 or Q(lambda)'s before the choice, SARSA(lambda)'s after it (its
+    target is the action chosen). The choice is among the actions of ``mask``
+    by ``policy`` (``POLICY_*``): equation 4 with the heuristic's ``suggested``
+    action or -1, with exploration (two draws) or without; or greedy on Q (no
+    draws). Then, for the lambda rules, the traces decay by gamma lambda (or, for
+    Q(lambda) after a choice not greedy on Q, are cut), and the decision becomes
+    the pending one. ``learner`` is :class:`LearnerArrays`, ``p`` :class:`Params`.
+    A table whose draws this uses up needs :meth:`QTables.refill_used_up` before
+    its next decision.
     """
-    q = learner.q
-    if learning and learner.pending_state[t] >= 0:
-        learner.last_td[t] = _q_update(
-            q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
-            trial_return - learner.return_at_decision[t], state, mask, True, p.alpha, p.gamma,
-        )  # fmt: skip
+    q, rule = learner.q, learner.rule[t]
+    s, a = learner.pending_state[t], learner.pending_action[t]
+    pending = learning and s >= 0
+    reward = trial_return - learner.return_at_decision[t]
+    if pending and rule == RULE_Q:
+        learner.last_td[t] = _q_update(q, learner.updates, t, s, a, reward, state, mask, True, p.alpha, p.gamma)
+    elif pending and rule == RULE_WATKINS:
+        learner.last_td[t] = reward + p.gamma * _best(q[t, state], mask)[1] - q[t, s, a]
+        _trace_update(learner, p, t, s, a, learner.last_td[t])
     explore, u_action = False, 0.0
     if policy == POLICY_EQUATION_4:
         explore, u_action = _explores(learner.draws, learner.draw_cursor, t, p)
@@ -237,6 +339,14 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
         if once and learning and np.isnan(learner.h[t, state, suggested]):
             learner.h[t, state, suggested] = h  # kept from its first use in training
         action = _choose(q[t, state], mask, suggested, p.xi * h)
+    if pending and rule == RULE_SARSA:
+        learner.last_td[t] = reward + p.gamma * q[t, state, action] - q[t, s, a]
+        _trace_update(learner, p, t, s, a, learner.last_td[t])
+    if learning and rule != RULE_Q:
+        # Watkins' cut: after a choice that is not greedy on Q (an exploration, or a suggestion equation 4 took),
+        # the earlier pairs are no longer on the greedy path whose return Q(lambda) learns.
+        greedy = rule == RULE_SARSA or action < 0 or q[t, state, action] == _best(q[t, state], mask)[1]
+        _decay_traces(learner, t, p.gamma * p.trace_lambda if greedy else 0.0)
     learner.pending_state[t] = state
     learner.pending_action[t] = action
     learner.return_at_decision[t] = trial_return
@@ -245,17 +355,25 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
 
 @njit
 def end_one(learner, p, t, state, mask, trial_return, bootstrap, learning):
-    """The end of the trial on table ``t``, reached in ``state``: none pending after.
+    """The end of the trial on table ``t``, reached in ``state``: none pending after, no traces.
 
-    With ``learning``, equation 1 for the pending decision on the reward since it
-    was made (``trial_return`` now minus then), from ``state`` and its available
-    actions ``mask`` only if ``bootstrap`` (a timeout: a truncation, not an end).
+    With ``learning``, the pending decision's update by the table's rule on the
+    reward since it was made (``trial_return`` now minus then), from ``state`` and
+    its available actions ``mask`` only if ``bootstrap`` (a timeout: a truncation,
+    not an end; SARSA(lambda) then bootstraps from the value of equation 2's policy).
     """
-    if learning and learner.pending_state[t] >= 0:
-        learner.last_td[t] = _q_update(
-            learner.q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
-            trial_return - learner.return_at_decision[t], state, mask, bootstrap, p.alpha, p.gamma,
-        )  # fmt: skip
+    q, rule = learner.q, learner.rule[t]
+    s, a = learner.pending_state[t], learner.pending_action[t]
+    reward = trial_return - learner.return_at_decision[t]
+    if learning and s >= 0 and rule == RULE_Q:
+        learner.last_td[t] = _q_update(q, learner.updates, t, s, a, reward, state, mask, bootstrap, p.alpha, p.gamma)
+    elif learning and s >= 0:
+        future = 0.0
+        if bootstrap:
+            future = _best(q[t, state], mask)[1] if rule == RULE_WATKINS else _epsilon_greedy_value(q[t, state], mask, p)
+        learner.last_td[t] = reward + p.gamma * future - q[t, s, a]
+        _trace_update(learner, p, t, s, a, learner.last_td[t])
+    _decay_traces(learner, t, 0.0)  # a trial's traces end with it
     learner.pending_state[t] = -1
 
 
@@ -287,7 +405,10 @@ def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_r
 
 
 class QTables:
-    """``n_tables`` Q-tables of shape (n_states, n_actions), with their kept heuristic values and exploration draws."""
+    """``n_tables`` Q-tables of shape (n_states, n_actions), with their kept heuristic values and exploration draws.
+
+    ``rules``: each table's update rule (``RULE_*``, default one-step Q-learning).
+    """
 
     def __init__(
         self,
@@ -296,10 +417,15 @@ class QTables:
         n_actions: int,
         q_init: Sequence[np.random.Generator],
         exploration: Sequence[np.random.Generator],
+        rules: Sequence[int] | None = None,
     ) -> None:
         if len(q_init) != len(exploration) or not q_init:
             raise ValueError("one q_init and one exploration generator per table")
+        rules = [RULE_Q] * len(q_init) if rules is None else list(rules)
+        if len(rules) != len(q_init) or not set(rules) <= set(UPDATE_RULES.values()):
+            raise ValueError(f"rules = {rules}: expected one of {sorted(UPDATE_RULES.values())} (RULE_*) per table")
         self.config = config
+        self.rule = np.array(rules, dtype=np.int64)  # each table's update rule, RULE_*
         self.n_actions = n_actions
         self.q = np.stack([gen.uniform(0.0, config.q_init_high, (n_states, n_actions)) for gen in q_init])
         self.h = np.full_like(self.q, np.nan)  # H(s, a) kept by heuristic_update = once; NaN: not computed yet
@@ -369,12 +495,24 @@ class RobotLearner:
         self.pending_action = np.zeros(n, dtype=np.int64)
         self.return_at_decision = np.zeros(n)
         self.last_td = np.zeros(n)
+        # The eligibility traces of the current trial (SARSA(lambda), Q(lambda)): a table of them per field and
+        # the pairs that have one, at most every pair once, so bounded by the table's size; emptied at its end.
+        self.trace = np.zeros(tables.q.shape)
+        self.trace_pairs = np.zeros((n, tables.q.shape[1] * tables.q.shape[2]), dtype=np.int64)
+        self.trace_count = np.zeros(n, dtype=np.int64)
 
     def arrays(self) -> LearnerArrays:
         """The arrays a compiled decision (:func:`decide_one`) reads and writes: this learner's own."""
         t = self.tables
-        return LearnerArrays(t.q, t.h, t.updates, t.draws, t.draw_cursor, self.pending_state, self.pending_action,
-                             self.return_at_decision, self.last_td)  # fmt: skip
+        return LearnerArrays(t.q, t.h, t.updates, t.draws, t.draw_cursor, t.rule, self.trace, self.trace_pairs,
+                             self.trace_count, self.pending_state, self.pending_action, self.return_at_decision,
+                             self.last_td)  # fmt: skip
+
+    def forget_trial(self) -> None:
+        """Forget the current trial without an update: no decision pending, no traces (its end was never seen)."""
+        self.pending_state[:] = -1
+        self.trace[:] = 0.0
+        self.trace_count[:] = 0
 
     def decide(
         self, obs, fields: np.ndarray, suggested: np.ndarray, learning: bool = True, policy: int = POLICY_EQUATION_4

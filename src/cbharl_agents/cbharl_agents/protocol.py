@@ -202,7 +202,7 @@ def run_learning(
     n = len(session_of_field)
     batch = SoccerBatch(sim_config, config.seed, session_of_field)
     learners = [
-        RobotLearner(robot_tables(learner_config, config.seed, session_of_field, robot), robot)
+        RobotLearner(robot_tables(learner_config, config.seed, session_of_field, robot, algorithm_of_field), robot)
         for robot in range(N_ATTACKERS)
     ]
     tracker = None

@@ -9,7 +9,8 @@ a team on a :class:`~cbharl_sim.soccer.SoccerBatch`: the experiment engine and
 the lockstep-equivalence test both use it.
 
 Algorithms (:mod:`cbharl_agents.algorithms`): the learners ``q``, ``haql``,
-``cbhaql`` (one :class:`LearningTeam`, their records' heuristic providers) and
+``cbhaql`` and their lambda variants (one :class:`LearningTeam`, their records'
+heuristic providers and update rules) and
 the teams that do not learn: ``cbr`` (:class:`CBRTeam`) and the experiment's two
 baselines the paper does not have, :class:`RandomTeam` and :class:`RuleTeam`.
 Pure Python + numpy.
@@ -30,19 +31,23 @@ from cbharl_sim import availability, scripted, seeding
 from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ACTIONS, N_ATTACKERS, RULE_KICK_DISTANCE
 
-def robot_tables(config: LearnerConfig, run_seed: int, sessions: Sequence[int], robot: int) -> QTables:
-    """The Q-tables of one robot, one per session, each from its session's own streams."""
+def robot_tables(
+    config: LearnerConfig, run_seed: int, sessions: Sequence[int], robot: int, algorithm_of_table: Sequence[str] | None = None
+) -> QTables:
+    """The Q-tables of one robot, one per session, each from its session's own streams; table ``k`` learns by the
+    update rule of algorithm ``algorithm_of_table[k]`` (default: one-step Q-learning for all)."""
     return QTables(
         config,
         encoder.N_STATES,
         N_ACTIONS,
         [seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.Q_INIT, robot)) for s in sessions],
         [seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, robot)) for s in sessions],
+        None if algorithm_of_table is None else [algorithms.get(a).rule for a in algorithm_of_table],
     )
 
 
 class LearningTeam:
-    """Two Q-learners with one heuristic provider: Q-learning, HAQL or CB-HAQL.
+    """Two learners with one heuristic provider: Q-learning, HAQL, CB-HAQL or one of their lambda variants.
 
     ``learning`` and ``policy`` (``learner.POLICY_*``) select how it plays:
     training (the default: learning, equation 4 with exploration), or
@@ -139,7 +144,7 @@ def make_team(
     if not spec.learns:
         return _baseline_team(algorithm, run_seed, sessions, tracker)
     learners = [
-        RobotLearner(robot_tables(learner_config, run_seed, sessions, robot), robot)
+        RobotLearner(robot_tables(learner_config, run_seed, sessions, robot, [algorithm] * len(sessions)), robot)
         for robot in range(N_ATTACKERS)
     ]
     return LearningTeam(spec.provider(tracker), learners, tracker)

@@ -3,7 +3,7 @@
 /**/learner:
   ros__parameters:
     # --- LearnerNodeSettings ---
-    algorithm: "cbhaql"  # q: Q-learning; haql: the HAQL rule; cbhaql: case-based heuristics; cbr: cases alone (no learning); one of 'q', 'haql', 'cbhaql', 'cbr'
+    algorithm: "cbhaql"  # q: Q-learning; haql: the HAQL rule; cbhaql: case-based heuristics; q_lambda: Watkins' Q(lambda); haq_lambda: Watkins' Q(lambda) with the HAQL rule; cbhaq_lambda: Watkins' Q(lambda) with case-based heuristics; sarsa_lambda: SARSA(lambda); hasarsa_lambda: SARSA(lambda) with the HAQL rule; cbhasarsa_lambda: SARSA(lambda) with case-based heuristics; cbr: cases alone (no learning); one of 'q', 'haql', 'cbhaql', 'q_lambda', 'haq_lambda', 'cbhaq_lambda', 'sarsa_lambda', 'hasarsa_lambda', 'cbhasarsa_lambda', 'cbr'
     seed: 0  # Run seed: the robot's Q initialisation and exploration streams; an integer >= 0 and <= 9223372036854775807
     session: 0  # Session number, the second part of every stream's seed; an integer >= 0 and <= 1000000
     mode: "lockstep"  # Must equal the simulator's. lockstep: hold each command until the team's case suggestion comes (deterministic); realtime: a late suggestion means no case for that decision (retrieval_timeout); one of 'realtime', 'lockstep'
@@ -22,5 +22,7 @@
     q_init_high: 1.0  # Q values start uniformly in [0, q_init_high]; a number >= 0 and <= 100
     heuristic_update: "every_decision"  # every_decision: H of equation 5 from the current Q at each decision (Table 3; with xi = eta = 1 the suggestion wins the choice); once: computed the first time the heuristic suggests a in s, then kept; one of 'every_decision', 'once'
     exploration_meaning: "random_probability"  # random_probability: exploration is the probability of a random action; exploitation_threshold: equation 2 literally, greedy if q <= exploration (random with 1 - exploration); one of 'random_probability', 'exploitation_threshold'
+    trace_lambda: 0.9  # lambda of SARSA(lambda) and Q(lambda): a pair's eligibility trace falls by gamma * lambda per decision (0: the one-step learners); the one-step Q-learners ignore it; a number >= 0 and <= 1
+    traces: "replacing"  # SARSA(lambda) and Q(lambda): replacing: a visited pair's trace is set to 1 (Singh and Sutton 1996); accumulating: 1 is added to it; one of 'replacing', 'accumulating'
     # --- NodeSettings ---
     executor: "single"  # The rclpy executor that spins the node: single: SingleThreadedExecutor; events: rclpy.experimental.EventsExecutor (C++ event queue), spun in timed spin_once calls; one of 'single', 'events'

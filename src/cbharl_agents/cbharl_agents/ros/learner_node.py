@@ -1,9 +1,9 @@
-"""A learner node: one attacker's Q-learning, HAQL, CB-HAQL or CBR player on the graph.
+"""A learner node: one attacker's player on the graph (any algorithm of ``cbharl_agents.algorithms.GRAPH``).
 
 Run one per attacker, in the robot's namespace (``--ros-args -r __ns:=/attacker1``;
-the robot is the namespace's last part). It subscribes ``/field_state`` and, for
-``cbhaql`` and ``cbr``, ``/case_suggestion`` (the retrieval node's suggestion for each
-deciding state); it publishes its robot's commands on its relative ``command`` topic
+the robot is the namespace's last part). It subscribes ``/field_state`` and, for the
+algorithms that need cases (``algorithms.GRAPH_CASES``: cbhaql, its lambda variants and
+cbr), ``/case_suggestion`` (the retrieval node's suggestion for each deciding state); it publishes its robot's commands on its relative ``command`` topic
 and each trial's statistics (``cbharl_msgs/msg/LearningStats``) on its relative
 ``learning_stats`` topic.
 
