@@ -237,7 +237,12 @@ def test_config_checks_and_presets():
             jobs = ex.plan_jobs(config, workers)
             covered = sorted((a, s) for j in jobs if j.algorithms != ex.BASELINES for a in j.algorithms for s in j.sessions)
             assert covered == sorted((a, s) for a in config.algorithm_list() for s in range(25))
-            assert all(len(set(j.algorithms) & set(ex.CASE_LEARNING)) <= 1 for j in jobs)  # one case tracker a job
+            for job in jobs:  # one case base a job (its tracker; job_case_file refuses two)
+                ex.job_case_file(config, [a for a in job.algorithms if a in ex.CASE_LEARNING])
+            # The learners on the shipped case base share their jobs: one tracker call a tick serves them all.
+            shipped = [j.algorithms for j in jobs if "cbhaql" in j.algorithms]
+            assert len(shipped) == max(1, workers // 2)
+            assert all(set(a) == {"cbhaql"} | ({"cbhaq_lambda", "cbhasarsa_lambda"} if config is every else set()) for a in shipped)
 
 
 def test_cb_haql_on_the_wrong_case_base_runs_on_its_own_cases(retriever):

@@ -35,7 +35,7 @@ from cbharl_sim.soccer import SoccerBatch
 from cbharl_sim.vocabulary import N_ATTACKERS
 
 LEARNING = registry.LEARNING
-CASE_LEARNING = tuple(a for a in LEARNING if registry.BY_NAME[a].needs_cases)  # a case tracker each job
+CASE_LEARNING = tuple(a for a in LEARNING if registry.BY_NAME[a].needs_cases)  # a case tracker each job (one case base)
 BASELINES = registry.BASELINES
 READINGS = ("greedy", "trained", "exploit")
 PRIMARY_READING = "trained"
@@ -145,10 +145,11 @@ def _chunks(sessions: Sequence[int], parts: int) -> list[tuple[int, ...]]:
 def plan_jobs(config: ExperimentConfig, workers: int) -> list[Job]:
     """The jobs, largest first, for a pool of ``workers`` (any plan gives the same numbers).
 
-    CB-HAQL's sessions stay together (in ``workers // 2`` jobs at most): its
+    The case-based learners' sessions stay together, those of every learner on
+    one case base in the same batch (in ``workers // 2`` jobs at most): their
     cost is dominated by one case-tracker call per decision tick of the batch,
     whose price hardly depends on the number of fields, so one batch of all
-    sessions makes the fewest calls. Q-learning and HAQL decide in compiled
+    their sessions makes the fewest calls. Q-learning and HAQL decide in compiled
     code and stop for Python only at resets and new draws, so they split into
     small jobs (``5 * workers``, a few seconds each) that fill the workers
     around the CB-HAQL job; the baselines (a second or two) come last.
@@ -156,9 +157,10 @@ def plan_jobs(config: ExperimentConfig, workers: int) -> list[Job]:
     sessions = range(config.sessions)
     algorithms = config.algorithm_list()
     jobs = []
-    for name in CASE_LEARNING:  # each case base its own tracker, so its own jobs
-        if name in algorithms:
-            jobs += [Job((name,), chunk) for chunk in _chunks(sessions, max(1, workers // 2))]
+    for cases in (registry.CASES_SHIPPED, registry.CASES_WRONG):  # each case base its own tracker, so its own jobs
+        on_cases = tuple(a for a in algorithms if a in CASE_LEARNING and registry.BY_NAME[a].cases == cases)
+        if on_cases:  # one tracker call per tick serves all their fields
+            jobs += [Job(on_cases, chunk) for chunk in _chunks(sessions, max(1, workers // 2))]
     rest = tuple(a for a in algorithms if a not in CASE_LEARNING)
     if rest:
         jobs += [Job(rest, chunk) for chunk in _chunks(sessions, 1 if workers == 1 else 5 * workers)]
@@ -207,8 +209,9 @@ def run_learning(
     ]
     tracker = None
     if set(CASE_LEARNING) & set(algorithms):
-        if len(set(CASE_LEARNING) & set(algorithms)) > 1:
-            raise ValueError(f"{', '.join(CASE_LEARNING)} use different case bases: run them in separate batches")
+        if len({registry.BY_NAME[a].cases for a in algorithms if a in CASE_LEARNING}) > 1:
+            raise ValueError(f"{', '.join(a for a in algorithms if a in CASE_LEARNING)} use different case bases: run them "
+                             "in separate batches")  # fmt: skip
         tracker = TeamCaseTracker(retriever if retriever is not None else Retriever(load_case_base()), n)
     heuristic = MixedHeuristic(algorithm_of_field, tracker)
 
