@@ -45,14 +45,15 @@ def installed_params_file(package: str, name: str) -> pathlib.Path:
 
 def test_a_namespaced_learner_runs_from_the_installed_params_file(spawn):
     spawn(sys.executable, "-m", "cbharl_agents.ros.learner_node", "--ros-args", "-r", "__ns:=/attacker1",
-          "--params-file", str(installed_params_file("cbharl_agents", "learner.yaml")), "-p", "algorithm:=haql")  # fmt: skip
+          "--params-file", str(installed_params_file("cbharl_agents", "learner.yaml")), "-p", "algorithm:=hasarsa_lambda",
+          "-p", "trace_lambda:=0.7")  # fmt: skip
     probe = Probe()
     try:
-        names = ["algorithm", "mode", "exploration", "checkpoint_dir"]
+        names = ["algorithm", "mode", "exploration", "checkpoint_dir", "trace_lambda", "traces"]
         answer = probe.call(GetParameters, "/attacker1/learner/get_parameters", GetParameters.Request(names=names), resend_every=2.0)
         values = [answer.values[0].string_value, answer.values[1].string_value, answer.values[2].double_value,
-                  answer.values[3].string_value]  # fmt: skip
-        assert values == ["haql", "lockstep", 0.2, ""]
+                  answer.values[3].string_value, answer.values[4].double_value, answer.values[5].string_value]  # fmt: skip
+        assert values == ["hasarsa_lambda", "lockstep", 0.2, "", 0.7, "replacing"]  # lambda is a parameter like the others
     finally:
         probe.close()
 
