@@ -53,9 +53,9 @@ one-step learner (for Q(lambda), bit for bit Q-learning). The default ``trace_la
 decided before any run: with gamma = 0.9 a trace falls to ``0.81^k`` after ``k`` decisions, so
 the credit of a goal reaches back the few macro-actions of a typical attack (half of it after
 3 to 4 decisions) rather than one, which is what traces are for here, while the 20 % of
-exploring choices (each a Watkins cut) keep Q(lambda)'s traces short anyway; it is also the
-common choice of the literature (Sutton and Barto's examples use 0.9). Replacing traces by
-default: Singh and Sutton (1996, "Reinforcement learning with replacing eligibility
+exploring choices (a Watkins cut, unless the random action is the greedy one) keep Q(lambda)'s
+traces short anyway; it is also a common choice (Sutton and Barto's SARSA(lambda) gridworld
+illustration uses 0.9). Replacing traces by default: Singh and Sutton (1996, "Reinforcement learning with replacing eligibility
 traces") show accumulating traces inflating the credit of states revisited within a trial,
 which the macro-actions do here (a robot that waits or supports stays in its state), and
 replacing ones learning faster and more reliably in such tabular tasks.
