@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from cbharl_framework import files
-from cbharl_agents import checkpoint, teams
+from cbharl_agents import checkpoint, learner as learner_core, teams
 from cbharl_agents.agent import RobotAgent
 from cbharl_agents.checkpoint import CheckpointError
 from cbharl_agents.learner import LearnerConfig
@@ -58,11 +58,17 @@ def test_round_trip_restores_tables_draws_and_bookkeeping(tmp_path):
     assert other.pending_state[0] >= 0 and np.array_equal(other.pending_state, learner.pending_state)
     assert np.array_equal(other.pending_action, learner.pending_action)
     assert np.array_equal(other.return_at_decision, learner.return_at_decision)
-    # The exploration draws continue exactly where they were.
-    states, masks, suggested = np.array([7]), np.array([0b11111111]), np.array([-1])
-    a = [learner.tables.choose(np.array([0]), states, masks, suggested)[0] for _ in range(600)]
-    b = [other.tables.choose(np.array([0]), states, masks, suggested)[0] for _ in range(600)]
-    assert a == b
+    # The learning continues exactly where it was: the pending decision's update, the exploration draws.
+    def decisions(robot) -> list[int]:
+        actions = []
+        for k in range(600):
+            actions.append(int(learner_core.decide_one(robot.arrays(), robot.tables.params, 0, 7, 0b11111111, float(k),
+                                                       -1, True, learner_core.POLICY_EQUATION_4)))  # fmt: skip
+            robot.tables.refill_used_up(np.array([0]))
+        return actions
+
+    assert decisions(learner) == decisions(other)
+    assert np.array_equal(other.tables.q, learner.tables.q)
     assert not list(tmp_path.glob("*.tmp")), "the temporary file was left behind"
 
 
@@ -145,6 +151,9 @@ BAD_PAYLOADS = {
     "kept_heuristic_missing": (lambda arrays: arrays.pop("h"), "entry h is missing"),
     "updates_negative": (lambda arrays: arrays["updates"].__setitem__((0, 3, 2), -1), "entry updates holds -1"),
     "updates_misshapen": (set_entry("updates", np.zeros((1, 2, 8), dtype=np.int64)), "entry updates has shape (1, 2, 8)"),
+    "trace_negative": (lambda arrays: arrays["trace"].__setitem__((0, 3, 2), -0.5), "entry trace holds -0.5"),
+    "trace_count_beyond_the_pairs": (set_entry("trace_count", np.array([10**6])), "entry trace_count holds 1000000"),
+    "traces_missing": (lambda arrays: arrays.pop("trace_pairs"), "entry trace_pairs is missing"),
     # Probe of issue 12, round 3: the learner node's entries of meta.extra, and a trial count no run reaches.
     "trials_beyond_any_run": (set_meta("trials", 10**30), "meta.trials is 1000000000000000000000000000000, expected 0..10000000"),
     "extra_trial_without_ended": (set_meta("extra", {"trial": 2}), "meta.extra.ended is 'None', expected true or false"),
@@ -266,9 +275,10 @@ def play_agents(agents, batch: SoccerBatch, ticks: int | None = None, trials: in
             batch.reset()
 
 
-@pytest.mark.parametrize("algorithm", ["q", "haql"])
+@pytest.mark.parametrize("algorithm", ["q", "haql", "haq_lambda", "sarsa_lambda"])
 def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
-    """Stop mid-trial, save both robots, restore into fresh agents, go on: the same trials and tables."""
+    """Stop mid-trial, save both robots, restore into fresh agents, go on: the same trials and tables (the lambda
+    learners' checkpoints carry the trial's eligibility traces)."""
     trials = 12
 
     def fresh():
@@ -284,6 +294,8 @@ def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
     batch.reset()
     first = play_agents(agents, batch, ticks=1234)  # stops inside a trial
     assert 0 < len(first) < trials and any(a.learner.pending_state[0] >= 0 for a in agents)
+    if "lambda" in algorithm:
+        assert any(a.learner.trace_count[0] > 0 for a in agents)  # traces to carry
     for robot, agent in enumerate(agents):
         checkpoint.save(tmp_path / f"{robot}.ckpt", agent.learner, algorithm=algorithm, seed=SEED, session=SESSION,
                         config=LearnerConfig(), trials=agent.trials)  # fmt: skip
@@ -306,7 +318,7 @@ def test_a_resumed_run_equals_an_uninterrupted_one(tmp_path, algorithm):
 
 def test_agents_equal_the_in_process_team():
     """The node's per-robot agents (B = 1) make the in-process team's decisions and updates."""
-    for algorithm in ("q", "haql"):
+    for algorithm in ("q", "haql", "q_lambda", "hasarsa_lambda"):
         team = teams.make_team(algorithm, SEED, [SESSION])
         expected = teams.play(SoccerBatch(SimConfig(), SEED, [SESSION]), team, 8)[0].tolist()
         agents = [RobotAgent(algorithm, robot, LearnerConfig(), SEED, SESSION) for robot in (0, 1)]

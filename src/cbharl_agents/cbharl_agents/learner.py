@@ -1,62 +1,97 @@
-"""Tabular Q-learning with an injected heuristic: Q-learning, HAQL and CB-HAQL.
+"""The learner of every algorithm: tabular Q-learning, Q(lambda) or SARSA(lambda) with an injected heuristic.
 
-One learner for all three algorithms of the paper; they differ only by the
-heuristic action passed to :meth:`QTables.choose` (see :mod:`cbharl_agents.heuristics`):
+The paper's equations as the code computes them, each beside the function that does
+it. Macro-actions make the task a semi-MDP (domain notes, decided): the steps are a
+robot's decisions, ``R`` is the reward summed since its previous decision (the rules
+kernel's ``trial_return`` now minus then) and gamma applies once per decision.
+``A(s)`` is the set of actions available in ``s`` (equation 2's "among those available
+in state s"; :mod:`cbharl_sim.availability`, a bit mask); every max and argmax ranges
+over it and takes the first action on a tie.
 
-* the update is Q-learning's (equation 1):
-  ``Q(s,a) <- Q(s,a) + alpha [r + gamma max_a' Q(s',a') - Q(s,a)]``;
-* the choice is equation 4, ``argmax_a [Q(s,a) + xi H(s,a)]`` with probability
-  ``1 - exploration``, a uniformly random action otherwise, where H is equation 5:
-  ``H(s,a) = max_i Q(s,i) - Q(s,a) + eta`` for the heuristic's action, 0 for the
-  others. Without a heuristic action (Q-learning, or no case) H = 0 and the rule
-  is plain epsilon-greedy (equation 2).
-* every choice, every max and the heuristic's action range over the actions
-  *available* in the state (equation 2: "among those available in state s";
-  :mod:`cbharl_sim.availability`, passed as a bit mask): an unavailable
-  suggestion counts as none (H = 0).
+* Equation 1, the update (:func:`_q_update`), made at a robot's decision in ``s'`` for
+  its previous decision ``(s, a)``::
+
+      Q(s, a) <- Q(s, a) + alpha [R + gamma max_{a' in A(s')} Q(s', a') - Q(s, a)]
+
+  and at the trial's end (:func:`end_one`) without the ``gamma max`` term, but for a
+  timeout: a truncation, which bootstraps from the state where it stopped.
+* Equation 2, the choice without a heuristic (:func:`_explores`, :func:`_random_available`,
+  :func:`_best`): ``argmax_{a in A(s)} Q(s, a)`` if ``u >= exploration``, else a
+  uniformly random action of ``A(s)`` (``u`` uniform; with ``exploration_meaning =
+  exploitation_threshold``, equation 2 read literally: greedy iff ``u <= exploration``).
+* Equation 4, the choice with a heuristic (:func:`_choose`): ``argmax_{a in A(s)} [Q(s, a)
+  + xi H(s, a)]`` when not exploring, the same random action otherwise.
+* Equation 5, the heuristic (:func:`heuristic_value`), for the action ``pi_H(s)`` the
+  heuristic suggests: ``H(s, pi_H(s)) = max_{a in A(s)} Q(s, a) - Q(s, pi_H(s)) + eta``,
+  and ``H = 0`` for every other action. No suggestion (-1, Q-learning, or no case) or an
+  unavailable one is ``H = 0``: equation 4 is then equation 2.
+
+The paper's algorithms differ only by the heuristic's suggestion (:mod:`cbharl_agents.heuristics`),
+which acts in the choice alone: what Q learns is Q-learning's (off-policy).
+
+The paper's future work, its learners with eligibility traces (each table's update rule,
+``RULE_*``, from its :class:`~cbharl_agents.algorithms.Algorithm` record; the choice is
+equations 2, 4 and 5 as above, the heuristic in the choice only, as in HAQL). With ``R``,
+``s'`` and ``A(s')`` as in equation 1 and ``e`` the trial's traces (:func:`_trace_update`,
+:func:`_decay_traces`), a decision in ``s'`` for the previous one ``(s, a)``:
+
+* Watkins' Q(lambda): ``delta = R + gamma max_{a' in A(s')} Q(s', a') - Q(s, a)``, then the
+  trace of ``(s, a)`` is set to 1 (``traces = replacing``) or raised by 1 (``accumulating``),
+  ``Q(x) <- Q(x) + alpha delta e(x)`` for every pair ``x`` with a trace, and the choice
+  ``a'`` is made; then ``e <- gamma lambda e`` if ``a'`` is greedy on Q (``Q(s', a') = max``,
+  a tie included), else ``e <- 0``: Watkins' cut, after an exploration and after a suggestion
+  that equation 4 took against Q's argmax.
+* SARSA(lambda): the choice ``a'`` first, then ``delta = R + gamma Q(s', a') - Q(s, a)``, the
+  same trace and ``Q`` steps, and ``e <- gamma lambda e`` always (on-policy: no cut).
+* At a trial's end, ``delta`` without the ``gamma`` term, but for a timeout: Q(lambda) then
+  bootstraps from ``max Q(s', .)``, SARSA(lambda), which has no next action, from the value of
+  equation 2's policy on Q, ``(1 - e) max_{A(s')} Q(s', .) + e mean_{A(s')} Q(s', .)`` (``e`` the
+  probability of a random action; :func:`_epsilon_greedy_value`). The traces then end.
+
+gamma and the trace decay apply once per decision (the semi-MDP above); ``lambda = 0`` is the
+one-step learner (for Q(lambda), bit for bit Q-learning). The default ``trace_lambda = 0.9``,
+decided before any run: with gamma = 0.9 a trace falls to ``0.81^k`` after ``k`` decisions, so
+the credit of a goal reaches back the few macro-actions of a typical attack (half of it after
+3 to 4 decisions) rather than one, which is what traces are for here, while the 20 % of
+exploring choices (a Watkins cut, unless the random action is the greedy one) keep Q(lambda)'s
+traces short anyway; it is also a common choice (Sutton and Barto's SARSA(lambda) gridworld
+illustration uses 0.9). Replacing traces by default: Singh and Sutton (1996, "Reinforcement learning with replacing eligibility
+traces") show accumulating traces inflating the credit of states revisited within a trial,
+which the macro-actions do here (a robot that waits or supports stays in its state), and
+replacing ones learning faster and more reliably in such tabular tasks.
 
 Two readings of the paper are settings (:class:`LearnerConfig`), each with its
 ablation (``make ablations``):
 
-* ``heuristic_update``: when H is computed. ``every_decision`` (default): H is
-  equation 5 from the current Q at each decision where the heuristic suggests an
-  action, as the paper's Table 3 writes it ("Compute H_t(s,a) using Equation 5
-  with the actions suggested by the case selected", inside the per-step loop;
-  Table 2: "Update the values of H_t(s,a) as desired" at each step; equation 5
-  is written in the current Q). With xi = eta = 1 the suggested action then
-  wins the choice; what Q learns is still Q-learning's (off-policy), which the
-  greedy reading of Table 4 shows. ``once`` (ablation ``h-once``): H(s, a)
-  computed the first time the heuristic suggests ``a`` in ``s`` and kept, so
-  that learning can overrule it once Q(s, a) falls by more than eta. Frozen
-  evaluation never writes a kept H.
-* ``exploration_meaning``: ``random_probability`` (default, the domain notes):
-  a random action with probability ``exploration`` (0.2);
-  ``exploitation_threshold``: equation 2 read literally, greedy if q <= p, so
-  with p = 0.2 a random action with probability 0.8.
+* ``heuristic_update``: when H is computed. ``every_decision`` (default): equation 5
+  from the current Q at each decision where the heuristic suggests an action, as the
+  paper's Table 3 writes it ("Compute H_t(s,a) using Equation 5 with the actions
+  suggested by the case selected", inside the per-step loop; Table 2: "Update the
+  values of H_t(s,a) as desired" at each step). With xi = eta = 1 the suggested
+  action then wins every choice that does not explore. ``once`` (ablation ``h-once``):
+  H(s, a) computed the first time a training choice uses the suggestion ``a`` in ``s``
+  and kept (:func:`decide_one` keeps it), so that learning can overrule it once
+  Q(s, a) falls by more than eta. A frozen table keeps nothing.
+* ``exploration_meaning``: ``random_probability`` (default, the domain notes): a random
+  action with probability ``exploration`` (0.2); ``exploitation_threshold``: equation 2
+  literally, greedy if q <= p, so with p = 0.2 a random action with probability 0.8.
 
-Macro-actions make the task a semi-MDP (domain notes, decided): one update per
-decision of a robot, on the reward summed since its previous decision, with
-gamma applied once per decision; at the end of a trial each robot gets its
-terminal update, bootstrapping only after a timeout (a truncation).
-
-Everything is batched: ``L`` independent tables updated in one numpy call. Every
-table draws its initial values and its exploration from its own seeded
-generator (streams ``Q_INIT`` and ``EXPLORATION`` of :mod:`cbharl_sim.seeding`),
-two draws per decision whatever is chosen, so a run is reproducible from its
-seed whatever the batch.
-
-A decision step is one compiled function, :func:`decide_robot` (state, available
-actions, update of the previous decision, choice), and a trial's end another,
-:func:`end_robot`: :meth:`RobotLearner.decide` and :meth:`RobotLearner.end_trial`
-call them for each field (the in-process teams, :mod:`cbharl_agents.teams`, and
-the learner nodes, :mod:`cbharl_agents.agent`), and the experiment engine's
-compiled loop (:mod:`cbharl_agents.engine`) calls :func:`decide_robot` itself.
-Both encode the robot's state and hand it to :func:`decide_one` and
-:func:`end_one`, which work on any state index and action mask (the tests drive
-them on small MDPs, ``tests/test_learner_convergence.py``).
-Rewards are never passed around: a decision's reward is the difference of the
-observation's ``trial_return`` (summed by the rules kernel) between it and the
-robot's next decision or the trial's end.
+How the code is laid out. A decision is one compiled function, :func:`decide_one`, on
+any state index and action mask: the update of the robot's pending decision, then the
+choice, which becomes the pending decision. :func:`end_one` is a trial's end. The soccer
+robots reach them through :func:`decide_robot` and :func:`end_robot`, compiled loops over
+the fields where a robot decides that encode its state (:func:`cbharl_agents.encoder.encode_one`)
+and its available actions first. Everything calls these: :meth:`RobotLearner.decide` and
+:meth:`RobotLearner.end_trial` (the in-process teams, :mod:`cbharl_agents.teams`, and the
+learner nodes, :mod:`cbharl_agents.agent`), the experiment engine's compiled loop
+(:mod:`cbharl_agents.engine`), and the tests, which drive :func:`decide_one` and
+:func:`end_one` on small MDPs (``tests/test_learner_convergence.py``). A :class:`QTables`
+holds ``n_tables`` independent tables (one per field), each drawing its initial values and
+its exploration from its own seeded generator (streams ``Q_INIT`` and ``EXPLORATION`` of
+:mod:`cbharl_sim.seeding`), two draws per decision whatever is chosen, so that a run is
+reproducible from its seed whatever the batch. Rewards are never passed around: a
+decision's reward is the difference of the observation's ``trial_return`` between it and
+the robot's next decision or the trial's end.
 
 Pure Python + numpy + numba.
 """
@@ -83,6 +118,13 @@ H_EVERY_DECISION, H_ONCE = 1.0, 2.0
 HEURISTIC_UPDATE = {"every_decision": H_EVERY_DECISION, "once": H_ONCE}
 EXPLORE_RANDOM_PROBABILITY, EXPLORE_EXPLOITATION_THRESHOLD = 1.0, 2.0
 EXPLORATION_MEANING = {"random_probability": EXPLORE_RANDOM_PROBABILITY, "exploitation_threshold": EXPLORE_EXPLOITATION_THRESHOLD}
+TRACES_REPLACING, TRACES_ACCUMULATING = 1.0, 2.0
+TRACES = {"replacing": TRACES_REPLACING, "accumulating": TRACES_ACCUMULATING}
+
+#: The update rules, by the name an :class:`~cbharl_agents.algorithms.Algorithm` record gives (a table's
+#: ``rule``): one-step Q-learning (equation 1), Watkins' Q(lambda), SARSA(lambda).
+RULE_Q, RULE_WATKINS, RULE_SARSA = 0, 1, 2
+UPDATE_RULES = {"q_learning": RULE_Q, "watkins_q_lambda": RULE_WATKINS, "sarsa_lambda": RULE_SARSA}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,13 +147,21 @@ class LearnerConfig:
         "exploitation_threshold: equation 2 literally, greedy if q <= exploration (random with 1 - exploration)",
         choices=tuple(EXPLORATION_MEANING),
     )
+    trace_lambda: float = setting(
+        0.9, "lambda of SARSA(lambda) and Q(lambda): a pair's eligibility trace falls by gamma * lambda per decision "
+        "(0: the one-step learners); the one-step Q-learners ignore it", low=0.0, high=1.0,
+    )  # fmt: skip
+    traces: str = setting(
+        "replacing", "SARSA(lambda) and Q(lambda): replacing: a visited pair's trace is set to 1 (Singh and Sutton 1996); "
+        "accumulating: 1 is added to it", choices=tuple(TRACES),
+    )  # fmt: skip
 
 
 #: The config as numba reads it (a namedtuple of floats, one per LearnerConfig field; a
 #: choice setting as its value's code in :data:`CHOICE_CODES`).
 Params = collections.namedtuple("Params", [f.name for f in dataclasses.fields(LearnerConfig)])
 #: The code of each value of each choice setting, by name (so the order of a setting's choices means nothing).
-CHOICE_CODES = {"heuristic_update": HEURISTIC_UPDATE, "exploration_meaning": EXPLORATION_MEANING}
+CHOICE_CODES = {"heuristic_update": HEURISTIC_UPDATE, "exploration_meaning": EXPLORATION_MEANING, "traces": TRACES}
 
 #: How a decision chooses: training and the three evaluation readings of Table 4.
 POLICY_EQUATION_4 = 0  # equation 4 with exploration (training; reading B, "as trained")
@@ -120,24 +170,28 @@ POLICY_EXPLOIT = 2  # equation 4 without exploration, no draws (reading C)
 
 
 def params(config: LearnerConfig) -> Params:
+    """``config`` as the compiled code reads it (:attr:`QTables.params` holds it for the tables' config)."""
     value = lambda name: getattr(config, name)  # noqa: E731
     return Params(*(CHOICE_CODES[n][value(n)] if n in CHOICE_CODES else float(value(n)) for n in Params._fields))
 
 
 #: What a decision reads and writes of a :class:`RobotLearner` (its own arrays, not copies), for numba:
 #: the Q-tables, the kept heuristic values (NaN: not computed yet), the updates per (state, action),
-#: the exploration draws, and the semi-MDP bookkeeping (the pending decision, and the trial's
+#: the exploration draws, each table's update rule (``RULE_*``), its eligibility traces (a table of them,
+#: and the list of the pairs whose trace is not zero, ``trace_count`` of them, as flat indices
+#: ``state * n_actions + action``), and the semi-MDP bookkeeping (the pending decision, and the trial's
 #: return when it was made: its reward is the return at the next decision minus this).
 LearnerArrays = collections.namedtuple(
-    "LearnerArrays", "q h updates draws draw_cursor pending_state pending_action return_at_decision last_td"
+    "LearnerArrays",
+    "q h updates draws draw_cursor rule trace trace_pairs trace_count pending_state pending_action return_at_decision "
+    "last_td",
 )
 
 
-# The equations, compiled (called for a few rows per tick, where numpy's per-call overhead would
-# dominate), one table at a time: the batched loops, the decisions and the engine's loop call them.
+# The equations, compiled (a decision is a few rows of a table, where numpy's per-call overhead would dominate).
 @njit
 def _best(row, mask):
-    """The available action with the highest value in ``row`` (the first on a tie), and that value."""
+    """The available action with the highest value in ``row`` (the first on a tie), and that value: equation 2's argmax."""
     best, best_value = -1, -np.inf
     for a in range(len(row)):
         if (mask >> a) & 1 and row[a] > best_value:
@@ -146,44 +200,43 @@ def _best(row, mask):
 
 
 @njit
-def _h_value(q, h, t, state, a, mask, eta, once, learning):
-    """H(s, a) of equation 5 for the suggested (available) action ``a``, from the current Q; with ``once``, the
-    value kept in ``h`` (computed and kept at its first use while ``learning``: a frozen table keeps nothing)."""
+def heuristic_value(q, h, t, state, a, mask, eta, once):
+    """H(s, a) of equation 5 for the suggested, available action ``a`` on table ``t``, from the current Q;
+    with ``once``, the value kept in ``h`` if there is one. A query: it writes nothing (:func:`decide_one` keeps H)."""
     if once and not np.isnan(h[t, state, a]):
         return h[t, state, a]
-    value = _best(q[t, state], mask)[1] - q[t, state, a] + eta
-    if once and learning:
-        h[t, state, a] = value
-    return value
+    return _best(q[t, state], mask)[1] - q[t, state, a] + eta
 
 
 @njit
-def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring, learning):
-    """Equation 4 on table ``t`` over the actions of ``mask`` (equation 2 if ``suggested`` is -1 or
-    unavailable); ``exploring``: with its random actions, from the table's next two draws (else none);
-    ``learning``: the table is not frozen (a kept H may be written)."""
-    explore = False
-    if exploring:
-        u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
-        cursor[t] += 1
-        if p.exploration_meaning == EXPLORE_EXPLOITATION_THRESHOLD:
-            explore = u_explore > p.exploration
-        else:
-            explore = u_explore < p.exploration
-    if explore:
-        n_available = 0
-        for a in range(q.shape[2]):
-            n_available += (mask >> a) & 1
-        k = min(int(u_action * n_available), n_available - 1)
-        for a in range(q.shape[2]):
-            if (mask >> a) & 1:
-                if k == 0:
-                    return a
-                k -= 1
-    row = q[t, state]
-    if suggested < 0 or not (mask >> suggested) & 1:
-        return _best(row, mask)[0]
-    bonus = p.xi * _h_value(q, h, t, state, suggested, mask, p.eta, p.heuristic_update == H_ONCE, learning)
+def _explores(draws, cursor, t, p):
+    """Whether table ``t``'s choice explores (equation 2's test on its next draw ``u``), and the second draw, which
+    picks the random action; a choice that may explore takes both draws of its decision, whatever it chooses."""
+    u_explore, u_action = draws[t, cursor[t], 0], draws[t, cursor[t], 1]
+    cursor[t] += 1
+    if p.exploration_meaning == EXPLORE_EXPLOITATION_THRESHOLD:
+        return u_explore > p.exploration, u_action
+    return u_explore < p.exploration, u_action
+
+
+@njit
+def _random_available(mask, u, n_actions):
+    """The action of ``mask`` that the uniform draw ``u`` picks: equation 2's random action."""
+    n_available = 0
+    for a in range(n_actions):
+        n_available += (mask >> a) & 1
+    k = min(int(u * n_available), n_available - 1)
+    for a in range(n_actions):
+        if (mask >> a) & 1:
+            if k == 0:
+                return a
+            k -= 1
+    return -1
+
+
+@njit
+def _choose(row, mask, suggested, bonus):
+    """Equation 4's argmax over the actions of ``mask``: ``row[a]``, plus ``bonus`` (xi H) for ``suggested``."""
     best, best_value = -1, -np.inf
     for a in range(len(row)):
         if (mask >> a) & 1:
@@ -194,7 +247,7 @@ def _choose_one(q, h, t, state, suggested, mask, draws, cursor, p, exploring, le
 
 
 @njit
-def _update_one(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, alpha, gamma):
+def _q_update(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, alpha, gamma):
     """Equation 1 on table ``t``, the max over the actions ``next_mask`` allows in ``next_state``; the TD error."""
     future = _best(q[t, next_state], next_mask)[1] if bootstrap else 0.0
     td = reward + gamma * future - q[t, s, a]
@@ -204,28 +257,96 @@ def _update_one(q, updates, t, s, a, reward, next_state, next_mask, bootstrap, a
 
 
 @njit
+def _epsilon_greedy_value(row, mask, p):
+    """The value of a state under equation 2's policy on its Q ``row``: ``(1 - e) max + e mean`` over the actions
+    of ``mask``, ``e`` the probability of a random action (SARSA(lambda)'s bootstrap at a timeout)."""
+    total, n = 0.0, 0
+    for a in range(len(row)):
+        if (mask >> a) & 1:
+            total += row[a]
+            n += 1
+    e = 1.0 - p.exploration if p.exploration_meaning == EXPLORE_EXPLOITATION_THRESHOLD else p.exploration
+    return (1.0 - e) * _best(row, mask)[1] + e * total / n
+
+
+@njit
+def _trace_update(learner, p, t, s, a, td):
+    """The TD error ``td`` of (s, a) spread along table ``t``'s traces: the trace of (s, a) set to 1 (replacing) or
+    raised by 1 (accumulating), then ``Q(x) += alpha td e(x)`` for every pair x with a trace."""
+    trace, pairs, n_actions = learner.trace, learner.trace_pairs, learner.q.shape[2]
+    e = trace[t, s, a]
+    if e == 0.0:
+        pairs[t, learner.trace_count[t]] = s * n_actions + a
+        learner.trace_count[t] += 1
+    trace[t, s, a] = 1.0 if p.traces == TRACES_REPLACING else e + 1.0
+    for k in range(learner.trace_count[t]):
+        x = pairs[t, k]
+        learner.q[t, x // n_actions, x % n_actions] += p.alpha * td * trace[t, x // n_actions, x % n_actions]
+    learner.updates[t, s, a] += 1
+
+
+@njit
+def _decay_traces(learner, t, factor):
+    """Every trace of table ``t`` times ``factor`` (gamma lambda once per decision; 0: Watkins' cut); the pairs
+    whose trace is then zero leave the list."""
+    trace, pairs, n_actions = learner.trace, learner.trace_pairs, learner.q.shape[2]
+    kept = 0
+    for k in range(learner.trace_count[t]):
+        x = pairs[t, k]
+        e = trace[t, x // n_actions, x % n_actions] * factor
+        trace[t, x // n_actions, x % n_actions] = e
+        if e != 0.0:
+            pairs[t, kept] = x
+            kept += 1
+    learner.trace_count[t] = kept
+
+
+@njit
 def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, policy):
     """One decision of a :class:`RobotLearner` on table ``t`` (field ``t``), in ``state``; the action.
 
-    The semi-MDP bookkeeping (see :class:`RobotLearner`): with ``learning``,
-    the update of the previous decision on the reward since it was made (the
-    field's ``trial_return`` now minus then); then the choice among the actions
-    of ``mask`` by ``policy`` (``POLICY_*``: equation 4 with the heuristic's
-    ``suggested`` action or -1, with or without exploration; or the best Q
-    value, no draws); the decision becomes the pending one. ``learner`` is
-    :class:`LearnerArrays`, ``p`` :class:`Params`. A table whose draws this
-    uses up needs :meth:`QTables.refill_used_up` before its next decision.
+    With ``learning``, the pending decision's update on the reward since it was
+    made (the field's ``trial_return`` now minus then), by the table's rule:
+    equation 1 or Q(lambda)'s before the choice, SARSA(lambda)'s after it (its
+    target is the action chosen). The choice is among the actions of ``mask``
+    by ``policy`` (``POLICY_*``): equation 4 with the heuristic's ``suggested``
+    action or -1, with exploration (two draws) or without; or greedy on Q (no
+    draws). Then, for the lambda rules, the traces decay by gamma lambda (or, for
+    Q(lambda) after a choice not greedy on Q, are cut), and the decision becomes
+    the pending one. ``learner`` is :class:`LearnerArrays`, ``p`` :class:`Params`.
+    A table whose draws this uses up needs :meth:`QTables.refill_used_up` before
+    its next decision.
     """
-    if learning and learner.pending_state[t] >= 0:
-        learner.last_td[t] = _update_one(
-            learner.q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
-            trial_return - learner.return_at_decision[t], state, mask, True, p.alpha, p.gamma,
-        )  # fmt: skip
-    if policy == POLICY_GREEDY:
-        action = _best(learner.q[t, state], mask)[0]
+    q, rule = learner.q, learner.rule[t]
+    s, a = learner.pending_state[t], learner.pending_action[t]
+    pending = learning and s >= 0
+    reward = trial_return - learner.return_at_decision[t]
+    if pending and rule == RULE_Q:
+        learner.last_td[t] = _q_update(q, learner.updates, t, s, a, reward, state, mask, True, p.alpha, p.gamma)
+    elif pending and rule == RULE_WATKINS:
+        learner.last_td[t] = reward + p.gamma * _best(q[t, state], mask)[1] - q[t, s, a]
+        _trace_update(learner, p, t, s, a, learner.last_td[t])
+    explore, u_action = False, 0.0
+    if policy == POLICY_EQUATION_4:
+        explore, u_action = _explores(learner.draws, learner.draw_cursor, t, p)
+    if explore:
+        action = _random_available(mask, u_action, q.shape[2])
+    elif policy == POLICY_GREEDY or not availability.is_available(mask, suggested):
+        action = _best(q[t, state], mask)[0]
     else:
-        action = _choose_one(learner.q, learner.h, t, state, suggested, mask, learner.draws, learner.draw_cursor, p,
-                             policy == POLICY_EQUATION_4, learning)  # fmt: skip
+        once = p.heuristic_update == H_ONCE
+        h = heuristic_value(q, learner.h, t, state, suggested, mask, p.eta, once)
+        if once and learning and np.isnan(learner.h[t, state, suggested]):
+            learner.h[t, state, suggested] = h  # kept from its first use in training
+        action = _choose(q[t, state], mask, suggested, p.xi * h)
+    if pending and rule == RULE_SARSA:
+        learner.last_td[t] = reward + p.gamma * q[t, state, action] - q[t, s, a]
+        _trace_update(learner, p, t, s, a, learner.last_td[t])
+    if learning and rule != RULE_Q:
+        # Watkins' cut: after a choice that is not greedy on Q (an exploration, or a suggestion equation 4 took),
+        # the earlier pairs are no longer on the greedy path whose return Q(lambda) learns.
+        greedy = rule == RULE_SARSA or action < 0 or q[t, state, action] == _best(q[t, state], mask)[1]
+        _decay_traces(learner, t, p.gamma * p.trace_lambda if greedy else 0.0)
     learner.pending_state[t] = state
     learner.pending_action[t] = action
     learner.return_at_decision[t] = trial_return
@@ -233,62 +354,61 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
 
 
 @njit
-def decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, i, robot, suggested,
-                 learning, policy):  # fmt: skip
-    """The decision step of attacker ``robot`` on field ``i`` (table ``i``) of an observation's arrays; the action.
-
-    Its state (:func:`cbharl_agents.encoder.encode_one`), its available actions
-    (:func:`cbharl_sim.availability.available_mask`), then :func:`decide_one`:
-    the one implementation of a decision, for :meth:`RobotLearner.decide` (the
-    in-process teams and the learner nodes) and the experiment engine's loop.
-    """
-    state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
-    mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
-    return decide_one(learner, p, i, state, mask, trial_return[i], suggested, learning, policy)
-
-
-@njit
 def end_one(learner, p, t, state, mask, trial_return, bootstrap, learning):
-    """The terminal step of a :class:`RobotLearner` on table ``t`` whose trial ended in ``state``: none pending after.
+    """The end of the trial on table ``t``, reached in ``state``: none pending after, no traces.
 
-    With ``learning``, the pending decision's update on the reward since it was
-    made (``trial_return`` now minus then), from ``state`` and its available
-    actions ``mask`` only if ``bootstrap`` (a timeout: a truncation, not an end).
+    With ``learning``, the pending decision's update by the table's rule on the
+    reward since it was made (``trial_return`` now minus then), from ``state`` and
+    its available actions ``mask`` only if ``bootstrap`` (a timeout: a truncation,
+    not an end; SARSA(lambda) then bootstraps from the value of equation 2's policy).
     """
-    if learning and learner.pending_state[t] >= 0:
-        learner.last_td[t] = _update_one(
-            learner.q, learner.updates, t, learner.pending_state[t], learner.pending_action[t],
-            trial_return - learner.return_at_decision[t], state, mask, bootstrap, p.alpha, p.gamma,
-        )  # fmt: skip
+    q, rule = learner.q, learner.rule[t]
+    s, a = learner.pending_state[t], learner.pending_action[t]
+    reward = trial_return - learner.return_at_decision[t]
+    if learning and s >= 0 and rule == RULE_Q:
+        learner.last_td[t] = _q_update(q, learner.updates, t, s, a, reward, state, mask, bootstrap, p.alpha, p.gamma)
+    elif learning and s >= 0:
+        future = 0.0
+        if bootstrap:
+            future = _best(q[t, state], mask)[1] if rule == RULE_WATKINS else _epsilon_greedy_value(q[t, state], mask, p)
+        learner.last_td[t] = reward + p.gamma * future - q[t, s, a]
+        _trace_update(learner, p, t, s, a, learner.last_td[t])
+    _decay_traces(learner, t, 0.0)  # a trial's traces end with it
     learner.pending_state[t] = -1
 
 
 @njit
-def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, i, robot, learning):
-    """The terminal step of attacker ``robot`` on field ``i`` (table ``i``) whose trial ended: :func:`end_one` in
-    the robot's state then, bootstrapping only after a timeout."""
-    state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
-    mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
-    end_one(learner, p, i, state, mask, trial_return[i], outcome[i] == _TIMEOUT, learning)
+def decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, robot, fields, suggested,
+                 learning, policy, actions):  # fmt: skip
+    """The decisions of attacker ``robot`` on ``fields`` (table ``i`` learns on field ``i``) of an observation's arrays.
+
+    On each field, the robot's state (:func:`cbharl_agents.encoder.encode_one`) and
+    available actions (:func:`cbharl_sim.availability.available_mask`), then
+    :func:`decide_one` with the heuristic's ``suggested[k]``; the action goes to ``actions[k]``.
+    """
+    for k in range(len(fields)):
+        i = fields[k]
+        state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
+        mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
+        actions[k] = decide_one(learner, p, i, state, mask, trial_return[i], suggested[k], learning, policy)
 
 
 @njit
-def _decide(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, robot, fields, suggested,
-            learning, policy, actions):  # fmt: skip
+def end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, robot, fields, learning):
+    """The trial's end for attacker ``robot`` on each of ``fields``: :func:`end_one` in the robot's state then,
+    bootstrapping only after a timeout."""
     for k in range(len(fields)):
-        actions[k] = decide_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, fields[k],
-                                  robot, suggested[k], learning, policy)  # fmt: skip
-
-
-@njit
-def _end(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, robot, fields, learning):
-    for k in range(len(fields)):
-        end_robot(learner, p, ball, ball_vel, pos, holder, attack_direction, trial_return, outcome, fields[k], robot,
-                  learning)  # fmt: skip
+        i = fields[k]
+        state = encoder.encode_one(ball, ball_vel, pos, holder, attack_direction, i, robot)
+        mask = availability.available_mask(ball, ball_vel, pos, holder, i, robot)
+        end_one(learner, p, i, state, mask, trial_return[i], outcome[i] == _TIMEOUT, learning)
 
 
 class QTables:
-    """``n_tables`` Q-tables of shape (n_states, n_actions), with their kept heuristic values and exploration draws."""
+    """``n_tables`` Q-tables of shape (n_states, n_actions), with their kept heuristic values and exploration draws.
+
+    ``rules``: each table's update rule (``RULE_*``, default one-step Q-learning).
+    """
 
     def __init__(
         self,
@@ -297,11 +417,15 @@ class QTables:
         n_actions: int,
         q_init: Sequence[np.random.Generator],
         exploration: Sequence[np.random.Generator],
+        rules: Sequence[int] | None = None,
     ) -> None:
-        validate(config, "learner config: ")
         if len(q_init) != len(exploration) or not q_init:
             raise ValueError("one q_init and one exploration generator per table")
+        rules = [RULE_Q] * len(q_init) if rules is None else list(rules)
+        if len(rules) != len(q_init) or not set(rules) <= set(UPDATE_RULES.values()):
+            raise ValueError(f"rules = {rules}: expected one of {sorted(UPDATE_RULES.values())} (RULE_*) per table")
         self.config = config
+        self.rule = np.array(rules, dtype=np.int64)  # each table's update rule, RULE_*
         self.n_actions = n_actions
         self.q = np.stack([gen.uniform(0.0, config.q_init_high, (n_states, n_actions)) for gen in q_init])
         self.h = np.full_like(self.q, np.nan)  # H(s, a) kept by heuristic_update = once; NaN: not computed yet
@@ -311,6 +435,17 @@ class QTables:
         self.draw_cursor = np.zeros(len(q_init), dtype=np.int64)
         for t in range(len(q_init)):
             self._refill(t)
+
+    @property
+    def config(self) -> LearnerConfig:
+        return self._config
+
+    @config.setter
+    def config(self, config: LearnerConfig) -> None:
+        """A new config (the learner node's parameters may change at run time): checked, and its :attr:`params` made once."""
+        validate(config, "learner config: ")
+        self._config = config
+        self.params = params(config)
 
     @property
     def draw_block(self) -> int:
@@ -325,40 +460,6 @@ class QTables:
         """New draws for each of ``tables`` whose block of draws is used up (after its decisions)."""
         for t in np.unique(tables[self.draw_cursor[tables] == _BLOCK]):
             self._refill(int(t))
-
-    def choose(self, tables: np.ndarray, states: np.ndarray, masks: np.ndarray, suggested: np.ndarray) -> np.ndarray:
-        """Equation 4 for each (table, state) among the actions of ``masks``, with the heuristic's action or -1."""
-        tables = np.asarray(tables, dtype=np.int64)
-        actions = np.array([
-            _choose_one(self.q, self.h, t, s, a, m, self.draws, self.draw_cursor, params(self.config), True, True)
-            for t, s, m, a in zip(tables, np.asarray(states, np.int64), np.asarray(masks, np.int64), np.asarray(suggested, np.int64))
-        ], dtype=np.int64)  # fmt: skip
-        self.refill_used_up(tables)
-        return actions
-
-    def heuristic(self, tables: np.ndarray, states: np.ndarray, masks: np.ndarray, suggested: np.ndarray) -> np.ndarray:
-        """H of equation 5, ``(n, n_actions)``: zero but for each suggested available action (-1: none).
-
-        A query: with ``heuristic_update = once`` it reads the kept values and keeps none (a choice does).
-        """
-        h = np.zeros((len(tables), self.n_actions))
-        p = params(self.config)
-        for k, (t, s, m, a) in enumerate(zip(np.asarray(tables, np.int64), np.asarray(states, np.int64),
-                                             np.asarray(masks, np.int64), np.asarray(suggested, np.int64))):  # fmt: skip
-            if availability.is_available(m, a):
-                h[k, a] = _h_value(self.q, self.h, t, s, a, m, p.eta, p.heuristic_update == H_ONCE, False)
-        return h
-
-    def update(self, tables, states, actions, rewards, next_states, next_masks, bootstrap) -> np.ndarray:
-        """Equation 1 for each (table, state, action), the max over ``next_masks``; the TD errors."""
-        c = self.config
-        return np.array([
-            _update_one(self.q, self.updates, t, s, a, r, s2, m2, b, c.alpha, c.gamma)
-            for t, s, a, r, s2, m2, b in zip(np.asarray(tables, np.int64), np.asarray(states, np.int64),
-                                             np.asarray(actions, np.int64), np.asarray(rewards, float),
-                                             np.asarray(next_states, np.int64), np.asarray(next_masks, np.int64),
-                                             np.asarray(bootstrap, bool))
-        ])  # fmt: skip
 
     def draw_state(self) -> dict:
         """What resumes the exploration draws exactly (for checkpoints)."""
@@ -394,12 +495,24 @@ class RobotLearner:
         self.pending_action = np.zeros(n, dtype=np.int64)
         self.return_at_decision = np.zeros(n)
         self.last_td = np.zeros(n)
+        # The eligibility traces of the current trial (SARSA(lambda), Q(lambda)): a table of them per field and
+        # the pairs that have one, at most every pair once, so bounded by the table's size; emptied at its end.
+        self.trace = np.zeros(tables.q.shape)
+        self.trace_pairs = np.zeros((n, tables.q.shape[1] * tables.q.shape[2]), dtype=np.int64)
+        self.trace_count = np.zeros(n, dtype=np.int64)
 
     def arrays(self) -> LearnerArrays:
-        """The arrays a compiled decision (:func:`decide_robot`) reads and writes: this learner's own."""
+        """The arrays a compiled decision (:func:`decide_one`) reads and writes: this learner's own."""
         t = self.tables
-        return LearnerArrays(t.q, t.h, t.updates, t.draws, t.draw_cursor, self.pending_state, self.pending_action,
-                             self.return_at_decision, self.last_td)  # fmt: skip
+        return LearnerArrays(t.q, t.h, t.updates, t.draws, t.draw_cursor, t.rule, self.trace, self.trace_pairs,
+                             self.trace_count, self.pending_state, self.pending_action, self.return_at_decision,
+                             self.last_td)  # fmt: skip
+
+    def forget_trial(self) -> None:
+        """Forget the current trial without an update: no decision pending, no traces (its end was never seen)."""
+        self.pending_state[:] = -1
+        self.trace[:] = 0.0
+        self.trace_count[:] = 0
 
     def decide(
         self, obs, fields: np.ndarray, suggested: np.ndarray, learning: bool = True, policy: int = POLICY_EQUATION_4
@@ -411,17 +524,16 @@ class RobotLearner:
         """
         fields = np.asarray(fields, dtype=np.int64)
         actions = np.empty(len(fields), dtype=np.int64)
-        _decide(self.arrays(), params(self.tables.config), obs.ball, obs.ball_vel, obs.pos, obs.holder,
-                obs.attack_direction, obs.trial_return, self.robot, fields, np.asarray(suggested, np.int64),
-                bool(learning), int(policy), actions)  # fmt: skip
+        decide_robot(self.arrays(), self.tables.params, obs.ball, obs.ball_vel, obs.pos, obs.holder, obs.attack_direction,
+                     obs.trial_return, self.robot, fields, np.asarray(suggested, np.int64), bool(learning), int(policy),
+                     actions)  # fmt: skip
         self.tables.refill_used_up(fields)
         return actions
 
     def end_trial(self, obs, fields: np.ndarray, learning: bool = True) -> None:
         """The terminal update on ``fields`` whose trial ended (bootstrap after a timeout only)."""
-        _end(self.arrays(), params(self.tables.config), obs.ball, obs.ball_vel, obs.pos, obs.holder,
-             obs.attack_direction, obs.trial_return, obs.outcome, self.robot, np.asarray(fields, dtype=np.int64),
-             bool(learning))  # fmt: skip
+        end_robot(self.arrays(), self.tables.params, obs.ball, obs.ball_vel, obs.pos, obs.holder, obs.attack_direction,
+                  obs.trial_return, obs.outcome, self.robot, np.asarray(fields, dtype=np.int64), bool(learning))  # fmt: skip
 
 
 def visit_statistics(updates: np.ndarray, masks_of_states: np.ndarray) -> dict:
