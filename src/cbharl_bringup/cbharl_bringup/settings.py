@@ -38,7 +38,7 @@ class LaunchSettings:
 
     algorithm: str = setting_of(LearnerNodeSettings, "algorithm", description=(
         "The attackers' algorithm (" + "; ".join(f"{a}: {algorithms.BY_NAME[a].description}" for a in algorithms.GRAPH)
-        + "); the retrieval service runs for " + " and ".join(algorithms.GRAPH_CASES)))  # fmt: skip
+        + "); the retrieval service runs for " + ", ".join(algorithms.GRAPH_CASES)))  # fmt: skip
     trials: int = setting(
         300, "Trials to play (the simulator's max_trials); the launcher stops once both learners reported the last one",
         low=1, high=next(s.high for s in describe(SimulatorSettings) if s.name == "max_trials"),
