@@ -81,5 +81,6 @@ def test_sigterm_to_a_retrieval_service_that_loaded_a_large_case_base_is_said_at
     finally:
         probe.close()
     os.killpg(node.pid, signal.SIGTERM)
-    wait_for_line(node, re.compile(r"\[retrieval\]: stopping: releasing the 120000 cases \(seconds, for a large case base\)$"), 10)
+    # Before, nothing was said at all; the deadline is generous (a run at load 17 took more than 10 s to say it).
+    wait_for_line(node, re.compile(r"\[retrieval\]: stopping: releasing the 120000 cases \(seconds, for a large case base\)$"), 90)
     assert node.wait(timeout=120) == 0
