@@ -135,12 +135,10 @@ def test_ha_sarsa_lambda_with_a_recomputed_wrong_h_learns_the_values_of_the_poli
     assert q[1, ADVANCE] < Q_PI[1, ADVANCE] - 3  # advancing is worth little to a learner made to wait after it
 
 
-@pytest.mark.parametrize("heuristic_update", ["every_decision", "once"])
-@pytest.mark.parametrize("heuristic", [None, *chain.HEURISTICS])
+@pytest.mark.parametrize(("heuristic", "heuristic_update"), [(None, "every_decision")] + [
+    (h, update) for h in chain.HEURISTICS for update in ("every_decision", "once")])  # without a heuristic nothing is kept
 def test_q_lambda_converges_to_q_star_whatever_the_heuristic(heuristic, heuristic_update):
     """Watkins' Q(0.9) is off-policy like Q-learning: plain and with every heuristic (in the choice only) it learns Q*."""
-    if heuristic is None and heuristic_update == "once":
-        pytest.skip("no heuristic: nothing to keep")
     _assert_converged_to(chain._learn(heuristic, heuristic_update, update="watkins_q_lambda", trace_lambda=0.9),
                          chain.Q_STAR)  # fmt: skip
 
