@@ -33,6 +33,20 @@ def test_a_new_record_with_a_known_heuristic_is_that_learner_everywhere_in_proce
     assert isinstance(team.heuristic, heuristics.RuleHeuristic)
 
 
+def test_a_baseline_is_its_record_s_play_and_a_record_is_a_learner_or_a_baseline(monkeypatch):
+    # A renamed copy of each baseline plays as the original, bit for bit (the teams key on the record's play).
+    for name in algorithms.BASELINES:
+        copy = f"{name}_copy"
+        monkeypatch.setitem(algorithms.BY_NAME, copy, dataclasses.replace(algorithms.BY_NAME[name], name=copy))
+        monkeypatch.setattr(protocol, "BASELINES", (*algorithms.BASELINES, copy))
+        ours, theirs = (protocol.run_baseline(n, TINY, [0, 1], [3, 3]) for n in (copy, name))
+        assert np.array_equal(ours.outcome, theirs.outcome) and np.array_equal(ours.ticks, theirs.ticks), name
+    with pytest.raises(ValueError, match="algorithm x: a learner has a heuristic, a baseline a play"):
+        algorithms.Algorithm("x", "X", "x", "red", None)
+    with pytest.raises(ValueError, match="algorithm y: a learner has a heuristic, a baseline a play"):
+        algorithms.Algorithm("y", "Y", "y", "red", heuristics.RULE, plays=heuristics.RULE)
+
+
 def test_each_record_gives_the_provider_of_its_kind_and_the_engine_decides_by_that_kind():
     tracker_algorithms = [a for a in algorithms.REGISTRY if a.learns and a.needs_cases]
     assert tracker_algorithms, "a case-based learner is registered"

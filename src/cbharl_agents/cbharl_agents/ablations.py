@@ -32,6 +32,7 @@ import time
 
 import numpy as np
 
+from cbharl_agents import algorithms
 from cbharl_agents.curves import moving_average
 from cbharl_agents.experiment import LABELS, METRICS, METRIC_LABELS, PRESETS, PRIMARY_READING, READING_TEXT, run_experiment
 from cbharl_agents.learner import LearnerConfig
@@ -43,7 +44,7 @@ VARIANTS = {
     "h-once": dataclasses.replace(LearnerConfig(), heuristic_update="once"),
     "exploitation-threshold": dataclasses.replace(LearnerConfig(), exploration_meaning="exploitation_threshold"),
 }
-ALGORITHMS = "q,haql,cbhaql"
+ALGORITHMS = ",".join(algorithms.PAPER_LEARNERS)
 
 
 def run_ablations(preset: str = "paper", results_dir: str = "results") -> dict:

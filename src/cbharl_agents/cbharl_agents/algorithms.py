@@ -33,10 +33,13 @@ class Algorithm:
     cases: str | None = None  # CASES_SHIPPED or CASES_WRONG: it asks a case base at every decision
     in_graph: bool = True  # a learner node (and cbharl-launch) can run it
     update: str = "q_learning"  # the learner's update rule, a name of learner.UPDATE_RULES (one-step Q, Q(lambda), SARSA(lambda))
+    plays: int | None = None  # a baseline's play: the suggestion of this provider kind (heuristics.CASES, RULE), or NONE: random
 
     def __post_init__(self) -> None:
         if self.update not in learner.UPDATE_RULES:
             raise ValueError(f"algorithm {self.name}: update = {self.update!r} is not one of {', '.join(learner.UPDATE_RULES)}")
+        if (self.plays is None) == (self.heuristic is None):
+            raise ValueError(f"algorithm {self.name}: a learner has a heuristic, a baseline a play (plays), not both")
 
     @property
     def learns(self) -> bool:
@@ -76,9 +79,11 @@ REGISTRY = (
               update="sarsa_lambda"),  # fmt: skip
     Algorithm("cbhasarsa_lambda", "CB-HA-SARSA(λ)", "SARSA(lambda) with case-based heuristics", "darkgreen",
               heuristics.CASES, CASES_SHIPPED, update="sarsa_lambda"),  # fmt: skip
-    Algorithm("cbr", "CBR", "cases alone (no learning)", "black", None, CASES_SHIPPED),
-    Algorithm("random", "random policy", "a uniformly random available action", "tab:gray", None, in_graph=False),
-    Algorithm("rule", "HAQL rule alone", "the HAQL rule's play, no learning", "tab:purple", None, in_graph=False),
+    Algorithm("cbr", "CBR", "cases alone (no learning)", "black", None, CASES_SHIPPED, plays=heuristics.CASES),
+    Algorithm("random", "random policy", "a uniformly random available action", "tab:gray", None, in_graph=False,
+              plays=heuristics.NONE),  # fmt: skip
+    Algorithm("rule", "HAQL rule alone", "the HAQL rule's play, no learning", "tab:purple", None, in_graph=False,
+              plays=heuristics.RULE),  # fmt: skip
 )
 BY_NAME = {a.name: a for a in REGISTRY}
 
@@ -91,6 +96,14 @@ GRAPH_LEARNING = tuple(a.name for a in REGISTRY if a.in_graph and a.learns)
 #: The experiment's learners and its baselines (played beside them, never trained).
 LEARNING = tuple(a.name for a in REGISTRY if a.learns)
 BASELINES = tuple(a.name for a in REGISTRY if not a.learns)
+#: The paper's three learners (one-step Q-learning without, with the rule's and with the shipped cases' heuristic).
+PAPER_LEARNERS = tuple(a.name for a in REGISTRY if a.learns and a.update == "q_learning" and a.cases != CASES_WRONG)
+#: The learners by update rule, each as (plain X, HA-X, CB-HA-X): the families of ``make extensions``.
+FAMILIES = tuple(
+    tuple(next(a.name for a in REGISTRY if a.update == rule and a.heuristic == kind and a.cases != CASES_WRONG)
+          for kind in (heuristics.NONE, heuristics.RULE, heuristics.CASES))  # fmt: skip
+    for rule in dict.fromkeys(a.update for a in REGISTRY if a.learns)
+)
 LABELS = {a.name: a.label for a in REGISTRY}
 
 

@@ -52,14 +52,10 @@ from cbharl_agents.experiment import LABELS, METRIC_LABELS, PRESETS, PRIMARY_REA
 from cbharl_framework.files import atomic_write, git_commit
 from cbharl_sim.vocabulary import Outcome
 
-#: The families: (name, plain X, HA-X, CB-HA-X).
-FAMILIES = (
-    ("Q-learning", "q", "haql", "cbhaql"),
-    ("Q(λ)", "q_lambda", "haq_lambda", "cbhaq_lambda"),
-    ("SARSA(λ)", "sarsa_lambda", "hasarsa_lambda", "cbhasarsa_lambda"),
-)
+#: The families: (name, plain X, HA-X, CB-HA-X), named by the plain learner.
+FAMILIES = tuple((LABELS[plain], plain, ha, cb) for plain, ha, cb in registry.FAMILIES)
 ALGORITHMS = ",".join(a for family in FAMILIES for a in family[1:])
-ROW_BASELINES = ("cbr", "random", "rule")
+ROW_BASELINES = registry.BASELINES
 
 
 def acceleration_test(raw: dict, config, plain: str, ha: str, cb: str) -> dict:

@@ -99,7 +99,7 @@ class ExperimentConfig:
 PRESETS = {
     "paper": ExperimentConfig(),
     "small": ExperimentConfig(sessions=4, trials=60, evaluation_trials=20, cbr_trials=40, window=10),
-    "paper-no-wrong": ExperimentConfig(algorithms="q,haql,cbhaql"),
+    "paper-no-wrong": ExperimentConfig(algorithms=",".join(registry.PAPER_LEARNERS)),
 }
 
 

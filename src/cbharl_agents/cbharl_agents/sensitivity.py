@@ -82,7 +82,7 @@ from typing import Sequence
 import numpy as np
 import yaml
 
-from cbharl_agents import ablations, analysis, sweep
+from cbharl_agents import ablations, algorithms, analysis, sweep
 from cbharl_agents.curves import moving_average
 from cbharl_agents.protocol import LABELS, PRESETS, PRIMARY_READING, READING_TEXT, ExperimentConfig
 from cbharl_agents.report import jsonable
@@ -94,7 +94,7 @@ HEURISTIC_UPDATES = ("every_decision", "once")
 DEFAULT_ALPHA = 0.9  # the paper's, and LearnerConfig's
 DEFAULT_HEURISTIC_UPDATE = "every_decision"
 SMALLER_ALPHA = 0.1  # fixed before any run: see the module docstring
-LONG_ALGORITHMS = "q,haql,cbhaql"
+LONG_ALGORITHMS = ",".join(algorithms.PAPER_LEARNERS)
 CONVERGENCE_P = 0.05
 #: The metrics of a Table 4 row in sensitivity.md.
 ROW_METRICS = analysis.METRICS
@@ -166,7 +166,7 @@ def best_alpha(cells: list[dict]) -> float:
     """The alpha of :data:`BEST_ALPHA_RULE` (the first of :data:`ALPHAS` on a tie)."""
 
     def score(c: dict) -> float:
-        return float(np.mean([c["metadata"]["table4"][PRIMARY_READING][a]["goal"] for a in ("q", "haql", "cbhaql")]))
+        return float(np.mean([c["metadata"]["table4"][PRIMARY_READING][a]["goal"] for a in algorithms.PAPER_LEARNERS]))
 
     candidates = [c for c in cells if c["values"]["learner.heuristic_update"] == DEFAULT_HEURISTIC_UPDATE]
     return max(candidates, key=score)["values"]["learner.alpha"]

@@ -22,7 +22,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from cbharl_agents import algorithms, encoder
+from cbharl_agents import algorithms, encoder, heuristics
 from cbharl_agents.learner import POLICY_EQUATION_4, POLICY_GREEDY, LearnerConfig, QTables, RobotLearner
 from cbharl_cbr.policy import cbr_actions
 from cbharl_cbr.retrieval import Retriever
@@ -142,7 +142,7 @@ def make_team(
         raise ValueError(f"algorithm {algorithm!r} needs a case retriever")
     tracker = TeamCaseTracker(retriever, len(sessions)) if spec.needs_cases else None
     if not spec.learns:
-        return _baseline_team(algorithm, run_seed, sessions, tracker)
+        return _baseline_team(spec, run_seed, sessions, tracker)
     learners = [
         RobotLearner(robot_tables(learner_config, run_seed, sessions, robot, [algorithm] * len(sessions)), robot)
         for robot in range(N_ATTACKERS)
@@ -150,15 +150,15 @@ def make_team(
     return LearningTeam(spec.provider(tracker), learners, tracker)
 
 
-def _baseline_team(name: str, run_seed: int, sessions: Sequence[int], tracker: TeamCaseTracker | None):
-    if name == "cbr":
+def _baseline_team(spec: algorithms.Algorithm, run_seed: int, sessions: Sequence[int], tracker: TeamCaseTracker | None):
+    if spec.plays == heuristics.CASES:
         return CBRTeam(tracker)
-    if name == "random":
+    if spec.plays == heuristics.NONE:
         return RandomTeam(
             [[seeding.generator(run_seed, s, seeding.robot_stream(seeding.Stream.EXPLORATION, r)) for r in range(N_ATTACKERS)]
              for s in sessions]  # fmt: skip
         )
-    return RuleTeam()
+    return RuleTeam()  # heuristics.RULE
 
 
 UNTIL_DECISION = 2**31 - 1  # ticks: no limit (a trial's time limit ends it)
