@@ -270,9 +270,11 @@ def _epsilon_greedy_value(row, mask, p):
 
 
 @njit
-def _trace_update(learner, p, t, s, a, td):
-    """The TD error ``td`` of (s, a) spread along table ``t``'s traces: the trace of (s, a) set to 1 (replacing) or
-    raised by 1 (accumulating), then ``Q(x) += alpha td e(x)`` for every pair x with a trace."""
+def _trace_update(learner, p, t, s, a, reward, future):
+    """The TD error of (s, a), ``reward + gamma future - Q(s, a)``, spread along table ``t``'s traces: the trace of
+    (s, a) set to 1 (replacing) or raised by 1 (accumulating), then ``Q(x) += alpha td e(x)`` for every pair x with
+    a trace; the TD error."""
+    td = reward + p.gamma * future - learner.q[t, s, a]
     trace, pairs, n_actions = learner.trace, learner.trace_pairs, learner.q.shape[2]
     e = trace[t, s, a]
     if e == 0.0:
@@ -283,6 +285,7 @@ def _trace_update(learner, p, t, s, a, td):
         x = pairs[t, k]
         learner.q[t, x // n_actions, x % n_actions] += p.alpha * td * trace[t, x // n_actions, x % n_actions]
     learner.updates[t, s, a] += 1
+    return td
 
 
 @njit
@@ -324,8 +327,7 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
     if pending and rule == RULE_Q:
         learner.last_td[t] = _q_update(q, learner.updates, t, s, a, reward, state, mask, True, p.alpha, p.gamma)
     elif pending and rule == RULE_WATKINS:
-        learner.last_td[t] = reward + p.gamma * _best(q[t, state], mask)[1] - q[t, s, a]
-        _trace_update(learner, p, t, s, a, learner.last_td[t])
+        learner.last_td[t] = _trace_update(learner, p, t, s, a, reward, _best(q[t, state], mask)[1])
     explore, u_action = False, 0.0
     if policy == POLICY_EQUATION_4:
         explore, u_action = _explores(learner.draws, learner.draw_cursor, t, p)
@@ -340,8 +342,7 @@ def decide_one(learner, p, t, state, mask, trial_return, suggested, learning, po
             learner.h[t, state, suggested] = h  # kept from its first use in training
         action = _choose(q[t, state], mask, suggested, p.xi * h)
     if pending and rule == RULE_SARSA:
-        learner.last_td[t] = reward + p.gamma * q[t, state, action] - q[t, s, a]
-        _trace_update(learner, p, t, s, a, learner.last_td[t])
+        learner.last_td[t] = _trace_update(learner, p, t, s, a, reward, q[t, state, action])
     if learning and rule != RULE_Q:
         # Watkins' cut: after a choice that is not greedy on Q (an exploration, or a suggestion equation 4 took),
         # the earlier pairs are no longer on the greedy path whose return Q(lambda) learns.
@@ -371,8 +372,7 @@ def end_one(learner, p, t, state, mask, trial_return, bootstrap, learning):
         future = 0.0
         if bootstrap:
             future = _best(q[t, state], mask)[1] if rule == RULE_WATKINS else _epsilon_greedy_value(q[t, state], mask, p)
-        learner.last_td[t] = reward + p.gamma * future - q[t, s, a]
-        _trace_update(learner, p, t, s, a, learner.last_td[t])
+        learner.last_td[t] = _trace_update(learner, p, t, s, a, reward, future)
     _decay_traces(learner, t, 0.0)  # a trial's traces end with it
     learner.pending_state[t] = -1
 
