@@ -141,17 +141,16 @@ def _row(outcomes: np.ndarray) -> dict:
 def curve_tests(raw: dict, config: ExperimentConfig) -> dict:
     """The windowed t-tests of the goal curves, for each comparison whose algorithms ran."""
     algorithms = config.algorithm_list()
-    alt = _scipy_alternative(config)
-    out = {}
-    for a, b in COMPARISONS:
-        if a in algorithms and b in algorithms:
-            hits_a = raw["learning"][a]["train"]["outcome"] == Outcome.GOAL
-            hits_b = raw["learning"][b]["train"]["outcome"] == Outcome.GOAL
-            res = window_ttests(hits_a, hits_b, config.window, config.alpha, alt)
-            run = first_run(res["significant"])
-            res["first_run"] = None if run is None else {"start": int(res["start"][run[0]]), "end": int(res["end"][run[1]])}
-            out[f"{a}_vs_{b}"] = res
-    return out
+    return {f"{a}_vs_{b}": goal_curve_test(raw, config, a, b) for a, b in COMPARISONS if a in algorithms and b in algorithms}
+
+
+def goal_curve_test(raw: dict, config: ExperimentConfig, a: str, b: str) -> dict:
+    """The windowed t-tests of learner ``a``'s training goal curve against ``b``'s, with their first significant run."""
+    hits = lambda name: raw["learning"][name]["train"]["outcome"] == Outcome.GOAL  # noqa: E731
+    res = window_ttests(hits(a), hits(b), config.window, config.alpha, _scipy_alternative(config))
+    run = first_run(res["significant"])
+    res["first_run"] = None if run is None else {"start": int(res["start"][run[0]]), "end": int(res["end"][run[1]])}
+    return res
 
 
 def difference_tests(raw: dict, config: ExperimentConfig) -> dict:

@@ -46,7 +46,7 @@ import time
 import numpy as np
 
 from cbharl_agents import algorithms as registry
-from cbharl_agents.analysis import METRICS, first_run, window_ttests
+from cbharl_agents.analysis import METRICS, goal_curve_test
 from cbharl_agents.curves import moving_average
 from cbharl_agents.experiment import LABELS, METRIC_LABELS, PRESETS, PRIMARY_READING, READING_TEXT, run_experiment
 from cbharl_framework.files import atomic_write, git_commit
@@ -60,16 +60,14 @@ ROW_BASELINES = registry.BASELINES
 
 def acceleration_test(raw: dict, config, plain: str, ha: str, cb: str) -> dict:
     """The windowed t-tests of CB-HA-X's goal curve against HA-X's and X's; holds if the first window is significant in both."""
-    alternative = "greater" if config.alternative == "one-sided" else "two-sided"
-    goals = lambda a: raw["learning"][a]["train"]["outcome"] == Outcome.GOAL  # noqa: E731
     out = {"plain": plain, "ha": ha, "cb": cb}
     for other in (ha, plain):
-        res = window_ttests(goals(cb), goals(other), config.window, config.alpha, alternative)
-        run = first_run(res["significant"])
+        res = goal_curve_test(raw, config, cb, other)
+        run = res["first_run"]
         out[other] = {
             "first_window_p": float(np.nan_to_num(res["p"][0], nan=1.0)),
             "first_window_significant": bool(res["significant"][0]),
-            "first_run": None if run is None else [int(res["start"][run[0]]), int(res["end"][run[1]])],
+            "first_run": None if run is None else [run["start"], run["end"]],
             "significant_windows": int(res["significant"].sum()),
             "windows": len(res["significant"]),
             "first_window_goal_pct": [100 * float(res["mean_a"][0]), 100 * float(res["mean_b"][0])],
