@@ -185,8 +185,8 @@ LAUNCH_TIMEOUT = 240.0  # [s] for a launcher run of the ``launch`` fixture to en
 
 @pytest.fixture
 def launch():
-    """``launch(out, *args, dom=D)``: a cbharl-launch run (seed 4, more ``args``) in ROS domain ``D`` (each test's runs
-    in domains of their own: :func:`other_domain`); ``run.wait()`` fails the test with its output if it has not ended
+    """``launch(out, *args, dom=D, env=E)``: a cbharl-launch run (seed 4, more ``args``, more environment ``E``) in ROS
+    domain ``D`` (each test's runs in domains of their own: :func:`other_domain`); ``run.wait()`` fails the test with its output if it has not ended
     within LAUNCH_TIMEOUT. Teardown ends every run and its nodes, whatever happened."""
     from launched import LaunchedGraph
 
@@ -199,8 +199,8 @@ def launch():
 
     runs: list[Launch] = []
 
-    def start(out, *args: str, dom: int) -> Launch:
-        runs.append(Launch(out, "--seed", "4", *args, env=dict(os.environ, ROS_DOMAIN_ID=str(dom))))
+    def start(out, *args: str, dom: int, env: dict[str, str] | None = None) -> Launch:
+        runs.append(Launch(out, "--seed", "4", *args, env=dict(os.environ, **(env or {}), ROS_DOMAIN_ID=str(dom))))
         return runs[-1]
 
     yield start

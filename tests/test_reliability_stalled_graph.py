@@ -7,7 +7,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import pathlib
 import re
 import signal
 import time
@@ -16,6 +15,7 @@ import pytest
 from conftest import other_domain
 
 from cbharl_agents import checkpoint
+from cbharl_framework.files import atomic_write_text
 
 # The stalled-graph runs wait up to 180 s for their first checkpoints, then up to LAUNCH_TIMEOUT (240 s) for the run to end.
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(480)]
@@ -78,33 +78,45 @@ def test_a_stalled_simulator_is_respawned_under_respawn_and_the_run_ends(launch,
     assert sorted(kills) == sorted(name for name, node in report["nodes"].items() for _ in range(node["respawns"])), run.output
 
 
-def shared_memory_ports(pid: int) -> list[pathlib.Path]:
-    """The Fast DDS shared-memory ports process ``pid`` listens on: the files whose ``_el`` lock it holds open."""
-    locks = [os.readlink(fd) for fd in pathlib.Path(f"/proc/{pid}/fd").iterdir()]
-    return sorted(pathlib.Path(lock.removesuffix("_el")) for lock in locks if re.search(r"/fastrtps_port\d+_el$", lock))
+def command_writer_profile(ownership: str) -> str:
+    """A Fast DDS XML profile (rmw_fastrtps looks a writer's up by its topic's name) giving attacker1's command writer
+    ``ownership``: EXCLUSIVE is incompatible with the simulator's (SHARED, DDS's default) reader, so that a learner
+    started with it is discovered and heard on /diagnostics, but its commands never reach the simulator."""
+    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+            f'  <data_writer profile_name="/attacker1/command"><qos><ownership><kind>{ownership}</kind></ownership></qos>'
+            f"</data_writer>\n</profiles>\n")  # fmt: skip
 
 
 def test_a_simulator_that_does_not_receive_a_restarted_learners_commands_is_respawned_and_the_run_ends(launch, tmp_path):
-    """The fault the test above met (in CI; here once in 23 runs on a loaded machine) made on purpose: the simulator's shared-memory
-    ports unlinked, so that every process that opens them from now on writes into a file the simulator does not read; then
-    attacker1's learner killed. Each new learner was blamed in turn and the run failed; the simulator is respawned now."""
+    """The fault the test above met in CI (a respawned simulator that Fast DDS's shared-memory transport left deaf to one
+    learner) made on purpose, the same way every time: attacker1's learner killed, and restarted with a command writer the
+    simulator's reader does not match (:func:`command_writer_profile`). Each new learner used to be blamed in turn and the
+    run failed; now the simulator is respawned. (Unlinking the simulator's shared-memory ports made the fault only some of
+    the time: in CI once the restarted learner's commands still arrived.) Then the respawned simulator waits for a
+    learner started before it, which is blamed and restarted hearing again (the profile back to SHARED), and the run ends."""
     out = tmp_path / "out"
+    profile = tmp_path / "fastdds.xml"
+    write_profile = lambda ownership: atomic_write_text(profile, command_writer_profile(ownership))  # a process starting reads it whole
+    write_profile("SHARED")
     trials = 20
-    run = launch(out, "--algorithm", "q", "--trials", str(trials), "--respawn", "--stall-time", str(STALL_TIME), dom=other_domain(9))
+    run = launch(out, "--algorithm", "q", "--trials", str(trials), "--respawn", "--stall-time", str(STALL_TIME), dom=other_domain(9),
+                 env={"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)})  # fmt: skip
     deadline = time.monotonic() + 180
     while not all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)):
         assert run.proc.poll() is None and time.monotonic() < deadline, run.output
         time.sleep(0.1)
     pids = run.pids()
     simulator = pids["simulator"][0]
-    ports = shared_memory_ports(simulator)
-    assert ports, f"the simulator (pid {simulator}) holds no Fast DDS shared-memory port"
-    for port in ports:
-        port.unlink()
+    write_profile("EXCLUSIVE")  # read by the processes started from now on
     os.killpg(pids["learner_attacker1"][0], signal.SIGKILL)
+    blamed = re.compile(rf"the simulator has waited \d+ s for attacker1's command, since before learner_attacker1 was restarted \d+ s "
+                        rf"ago: the simulator does not receive its commands; killing simulator \(pid {simulator}\) to respawn it")  # fmt: skip
+    deadline = time.monotonic() + 180
+    while not blamed.search(run.output):
+        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
+        time.sleep(0.1)
+    write_profile("SHARED")
     assert run.wait() == 0, run.output
-    assert re.search(rf"the simulator has waited \d+ s for attacker1's command, since before learner_attacker1 was restarted \d+ s "
-                     rf"ago: the simulator does not receive its commands; killing simulator \(pid {simulator}\) to respawn it",
-                     run.output), run.output  # fmt: skip
     report = json.loads((out / "run.json").read_text())
     assert report["trials_played"] == trials and report["nodes"]["simulator"]["respawns"] >= 1, run.output
+    assert report["nodes"]["learner_attacker1"]["respawns"] >= 2, run.output  # killed, then blamed by the new simulator
