@@ -501,6 +501,11 @@ def advance(p, b, reward):
     ball, ball_vel, pos, holder, ghost, step, done = b.ball, b.ball_vel, b.pos, b.holder, b.ghost, b.step, b.done
     uniform, normal, cursor = b.uniform, b.normal, b.cursor
     dt = p.dt
+    # A field's scratch, allocated once per tick of the batch (a numba allocation per field was a tenth of the tick).
+    end = np.zeros(2, dtype=np.bool_)
+    running = np.zeros(2, dtype=np.bool_)
+    aim_error = np.zeros(2)
+    old = np.zeros(pos.shape[1:])
     for i in range(ball.shape[0]):
         reward[i] = 0.0
         if done[i]:
@@ -512,10 +517,10 @@ def advance(p, b, reward):
         gx = HALF_LENGTH * d  # attacked goal centre (gx, 0)
         bx0, by0 = ball[i, 0], ball[i, 1]
         holder0 = holder[i]
-        end = np.zeros(2, dtype=np.bool_)
-        running = np.zeros(2, dtype=np.bool_)
-        aim_error = np.zeros(2)
-        old = pos[i].copy()
+        end[:] = False
+        running[:] = False
+        aim_error[:] = 0.0
+        old[:] = pos[i]
         _attackers_act(p, b, i, d, gx, end, running, aim_error)
         _opponents_move(p, b, i, d, gx, old)
         h, vx, vy = _grab(p, b, i, u, running, end)
