@@ -128,6 +128,7 @@ from cbharl_agents.report import (
     FIGURES, METRIC_LABELS, figures, jsonable, package_versions, summary_text, table4_csv, table4_markdown, ttest_csv,
     write_results,
 )  # fmt: skip
+from cbharl_agents.session_cache import SessionCache
 from cbharl_agents.teams import RandomTeam, RuleTeam
 from cbharl_agents.workers import Task, merge_results, run_sessions, run_task
 from cbharl_cbr.casebase import default_case_file
@@ -154,11 +155,13 @@ def run_experiment(
     learner_config: LearnerConfig = LearnerConfig(),
     retrieval_config: RetrievalConfig = RetrievalConfig(),
     progress: bool = True,
+    cache: SessionCache | None = None,
 ) -> dict:
     """Run the experiment and write ``<results_dir>/experiment-<name>/``; the result (what the files hold).
 
     Every file is written atomically (a temporary file, then ``os.replace``);
-    ``experiment.json`` last, so that its presence marks a finished run.
+    ``experiment.json`` last, so that its presence marks a finished run. With a ``cache``
+    (:mod:`cbharl_agents.session_cache`) the learning sessions it holds are read, not played.
     """
     start = time.perf_counter()
     validate(sim_config, "simulator config: ")
@@ -166,7 +169,7 @@ def run_experiment(
     out_dir = pathlib.Path(results_dir) / f"experiment-{name}"
     # experiment.json is written last: a directory without it holds an unfinished run, never an old one.
     (out_dir / "experiment.json").unlink(missing_ok=True)
-    raw = run_sessions(config, sim_config, learner_config, retrieval_config, progress)
+    raw = run_sessions(config, sim_config, learner_config, retrieval_config, progress, cache)
     return finish_run(config, raw, name, out_dir, resolve_workers(config), start, sim_config, learner_config,
                       retrieval_config)  # fmt: skip
 

@@ -29,7 +29,10 @@ training, one-sided (CB-HA-X better); it HOLDS for a family when CB-HA-X is
 significantly better than both HA-X and X in the first window. The first run of
 significant windows against each is printed beside it.
 
-Usage: python -m cbharl_agents.extensions [--preset paper|small] [--results-dir results]
+The sessions played are kept in ``results/session-cache``; those it already holds (after ``make
+experiment``: Q-learning's, HAQL's and CB-HAQL's) are read, not played (:mod:`cbharl_agents.session_cache`).
+
+Usage: python -m cbharl_agents.extensions [--preset paper|small] [--results-dir results] [--no-cache]
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ from cbharl_agents import algorithms as registry
 from cbharl_agents.analysis import METRICS, goal_curve_test
 from cbharl_agents.curves import moving_average
 from cbharl_agents.experiment import LABELS, METRIC_LABELS, PRESETS, PRIMARY_READING, READING_TEXT, run_experiment
+from cbharl_agents.report import cache_note
+from cbharl_agents.session_cache import session_cache
 from cbharl_framework.files import atomic_write, git_commit
 from cbharl_sim.vocabulary import Outcome
 
@@ -91,12 +96,12 @@ def acceleration_lines(tests: dict, config) -> list[str]:
     return lines
 
 
-def markdown(rows: dict, tests: dict, config, seconds: float) -> str:
+def markdown(rows: dict, tests: dict, config, seconds: float, cache: str = "") -> str:
     lines = [
         "# The paper's future work: case-based heuristics in Q(λ) and SARSA(λ)",
         "",
         f"Reading {PRIMARY_READING}: {READING_TEXT[PRIMARY_READING]}. {config.sessions} sessions x {config.trials} trials, "
-        f"seed {config.seed}; % of the evaluation trials, +- one standard error across sessions. Wall time {seconds:.0f} s.",
+        f"seed {config.seed}; % of the evaluation trials, +- one standard error across sessions. Wall time {seconds:.0f} s{cache}.",
         "",
         "| approach | " + " | ".join(METRIC_LABELS[m] for m in METRICS) + " |",
         "|---|" + "---:|" * len(METRICS),
@@ -137,37 +142,43 @@ def figure(raw: dict, config) -> bytes:
     return buffer.getvalue()
 
 
-def run_extensions(preset: str = "paper", results_dir: str = "results") -> dict:
-    """Run the nine learners through the paper's protocol; the rows and tests (and write ``results_dir/extensions/``)."""
+def run_extensions(preset: str = "paper", results_dir: str = "results", cache: bool = True) -> dict:
+    """Run the nine learners through the paper's protocol; the rows and tests (and write ``results_dir/extensions/``).
+
+    With ``cache``, the sessions ``results_dir``'s session cache holds are read from it (those of
+    Q-learning, HAQL and CB-HAQL after ``make experiment``: :mod:`cbharl_agents.session_cache`)."""
     start = time.perf_counter()
     config = dataclasses.replace(PRESETS[preset], algorithms=ALGORITHMS)
     suffix = "" if preset == "paper" else f"-{preset}"
-    result = run_experiment(config, name="extensions" + suffix, results_dir=results_dir, progress=False)
+    result = run_experiment(config, name="extensions" + suffix, results_dir=results_dir, progress=False,
+                            cache=session_cache(results_dir, cache))  # fmt: skip
     seconds = time.perf_counter() - start
     primary = result["table4"][PRIMARY_READING]
     rows = {a: primary[a] for a in (*config.algorithm_list(), *ROW_BASELINES)}
     tests = {family: acceleration_test(result["raw"], config, *members) for family, *members in FAMILIES}
     directory = pathlib.Path(results_dir) / ("extensions" + suffix)
-    text = markdown(rows, tests, config, seconds)
+    text = markdown(rows, tests, config, seconds, cache_note(result))
     atomic_write(directory / "extensions_goal.png", figure(result["raw"], config))
     atomic_write(directory / "extensions.md", text.encode())
     record = {
         "preset": preset, "config": dataclasses.asdict(config), "seed": config.seed, "git_commit": git_commit(),
         "learner_config": dataclasses.asdict(result["learner_config"]), "reading": PRIMARY_READING,
         "rows": rows, "acceleration_tests": tests, "wall_seconds": seconds,
+        "cached_sessions": {job["algorithms"][0]: job["sessions"] for job in result["raw"]["jobs"] if job["cached"]},
     }  # fmt: skip
     atomic_write(directory / "extensions.json", (json.dumps(record, indent=2, default=float) + "\n").encode())
     print(text)
-    return {"rows": rows, "tests": tests, "wall_seconds": seconds, "directory": directory}
+    return {"rows": rows, "tests": tests, "wall_seconds": seconds, "directory": directory, "cache": cache_note(result)}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     parser.add_argument("--results-dir", default="results")
+    parser.add_argument("--no-cache", action="store_true", help="play every session, none read from RESULTS_DIR/session-cache")
     args = parser.parse_args(argv)
-    out = run_extensions(args.preset, args.results_dir)
-    print(f"make extensions: {out['wall_seconds']:.1f} s wall")
+    out = run_extensions(args.preset, args.results_dir, not args.no_cache)
+    print(f"make extensions: {out['wall_seconds']:.1f} s wall{out['cache']}")
     return 0
 
 

@@ -142,10 +142,12 @@ def _chunks(sessions: Sequence[int], parts: int) -> list[tuple[int, ...]]:
     return [sessions[bounds[k] : bounds[k + 1]] for k in range(parts)]
 
 
-def plan_jobs(config: ExperimentConfig, workers: int) -> list[Job]:
+def plan_jobs(config: ExperimentConfig, workers: int, sessions_of: dict[str, tuple[int, ...]] | None = None) -> list[Job]:
     """The jobs, largest first, for a pool of ``workers`` (any plan gives the same numbers).
 
-    The case-based learners' sessions stay together, those of every learner on
+    ``sessions_of``: the sessions each algorithm still has to play (default: all; the others are
+    read from the :mod:`~cbharl_agents.session_cache`); learners with the same sessions to play
+    share jobs. The case-based learners' sessions stay together, those of every learner on
     one case base in the same batch (in ``workers // 2`` jobs at most): their
     cost is dominated by one case-tracker call per decision tick of the batch,
     whose price hardly depends on the number of fields, so one batch of all
@@ -154,16 +156,22 @@ def plan_jobs(config: ExperimentConfig, workers: int) -> list[Job]:
     small jobs (``5 * workers``, a few seconds each) that fill the workers
     around the CB-HAQL job; the baselines (a second or two) come last.
     """
-    sessions = range(config.sessions)
+    sessions = tuple(range(config.sessions))
     algorithms = config.algorithm_list()
+    to_play = {a: sessions for a in algorithms} if sessions_of is None else {a: tuple(sessions_of[a]) for a in algorithms}
+    groups: dict[tuple[str | None, tuple[int, ...]], tuple[str, ...]] = {}  # (case base or None, sessions) -> learners
+    for a in algorithms:
+        if to_play[a]:
+            key = (registry.BY_NAME[a].cases if a in CASE_LEARNING else None, to_play[a])
+            groups[key] = groups.get(key, ()) + (a,)
     jobs = []
     for cases in (registry.CASES_SHIPPED, registry.CASES_WRONG):  # each case base its own tracker, so its own jobs
-        on_cases = tuple(a for a in algorithms if a in CASE_LEARNING and registry.BY_NAME[a].cases == cases)
-        if on_cases:  # one tracker call per tick serves all their fields
-            jobs += [Job(on_cases, chunk) for chunk in _chunks(sessions, max(1, workers // 2))]
-    rest = tuple(a for a in algorithms if a not in CASE_LEARNING)
-    if rest:
-        jobs += [Job(rest, chunk) for chunk in _chunks(sessions, 1 if workers == 1 else 5 * workers)]
+        for (on, chunk_of), learners in groups.items():  # one tracker call per tick serves all their fields
+            if on == cases:
+                jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, max(1, workers // 2))]
+    for (on, chunk_of), learners in groups.items():
+        if on is None:
+            jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, 1 if workers == 1 else 5 * workers)]
     per_session = baseline_trials_per_session(config.cbr_trials, config.sessions)
     jobs.append(Job(BASELINES, tuple(sessions), tuple(per_session)))
     return jobs

@@ -181,6 +181,14 @@ def visits_text(visits: dict) -> list[str]:
     return lines
 
 
+def cache_note(result: dict) -> str:
+    """``, N of M learning sessions read from the session cache`` if any were (else nothing)."""
+    config: ExperimentConfig = result["config"]
+    read = sum(job["sessions"] for job in result["raw"]["jobs"] if job["cached"])
+    total = config.sessions * len(config.algorithm_list())
+    return f", {read} of {total} learning sessions read from the session cache" if read else ""
+
+
 def summary_text(result: dict) -> str:
     """What :func:`run_experiment` prints at the end, computed from its result."""
     config: ExperimentConfig = result["config"]
@@ -216,7 +224,7 @@ def summary_text(result: dict) -> str:
         verdict = {True: "HOLDS", False: "FAILS", None: "n/a"}[claim["holds"]]
         lines.append(f"  [{verdict}] {claim['claim']}: {claim['detail']}")
     lines.append("")
-    lines.append(f"Wall time {result['wall_seconds']:.1f} s (sessions {result['raw']['seconds']:.1f} s); "
+    lines.append(f"Wall time {result['wall_seconds']:.1f} s (sessions {result['raw']['seconds']:.1f} s{cache_note(result)}); "
                  f"files in {result['out_dir']}")  # fmt: skip
     return "\n".join(lines)
 

@@ -25,7 +25,8 @@ from cbharl_agents.protocol import (
     BASELINES, LABELS, READINGS, ExperimentConfig, Job, baseline_trials_per_session, plan_jobs, resolve_workers,
     job_case_file, run_baseline, run_learning,
 )  # fmt: skip
-from cbharl_cbr.casebase import load_case_base
+from cbharl_agents.session_cache import SessionCache
+from cbharl_cbr.casebase import default_case_file, load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
 from cbharl_sim.config import SimConfig
 
@@ -93,14 +94,33 @@ def run_sessions(
     learner_config: LearnerConfig = LearnerConfig(),
     retrieval_config: RetrievalConfig = RetrievalConfig(),
     progress: bool = True,
+    cache: SessionCache | None = None,
 ) -> dict:
-    """Run every job of ``config`` (on ``workers`` processes); the per-trial arrays, ``(sessions, trials)``."""
+    """Run every job of ``config`` (on ``workers`` processes); the per-trial arrays, ``(sessions, trials)``.
+
+    With a ``cache``, the learning sessions it holds are read from it, not played, and those played are kept in it.
+    """
+    start = time.perf_counter()
     workers = resolve_workers(config)
-    tasks = [Task(job, config, sim_config, learner_config, retrieval_config) for job in plan_jobs(config, workers)]
-    totals = {a: config.sessions * (config.trials + len(READINGS) * config.evaluation_trials) for a in config.algorithm_list()}
+    per_session = config.trials + len(READINGS) * config.evaluation_trials
+    kept: list[dict] = []  # one result per algorithm, of its sessions read from the cache
+    materials: dict[tuple[str, int], dict] = {}
+    to_play = {a: tuple(range(config.sessions)) for a in config.algorithm_list()}
+    if cache is not None:
+        for a in config.algorithm_list():
+            case_file = job_case_file(config, [a]) or default_case_file()
+            materials |= {(a, s): cache.material(config, sim_config, learner_config, retrieval_config, case_file, a, s)
+                          for s in range(config.sessions)}  # fmt: skip
+            found = {s: cache.get(materials[a, s]) for s in range(config.sessions)}
+            to_play[a] = tuple(s for s, entry in found.items() if entry is None)
+            if len(to_play[a]) < config.sessions:
+                kept.append(_cached_result(a, {s: e for s, e in found.items() if e is not None}))
+    tasks = [Task(job, config, sim_config, learner_config, retrieval_config) for job in plan_jobs(config, workers, to_play)]
+    totals = {a: config.sessions * per_session for a in config.algorithm_list()}
     totals.update({b: config.cbr_trials for b in BASELINES})
     bars = _progress_bars(totals, progress)
-    start = time.perf_counter()
+    for r in kept if bars else ():
+        bars[r["algorithm"][0]].update(len(r["session"]) * per_session)
     try:
         if workers == 1:
             results = [_run_in_process(task, bars) for task in tasks]
@@ -109,7 +129,24 @@ def run_sessions(
     finally:
         for bar in (bars or {}).values():
             bar.close()
-    return merge_results(config, results, time.perf_counter() - start)
+    if cache is not None:
+        for r in results:
+            for field, (a, s) in enumerate(zip(r.get("algorithm", ()), r.get("session", ()))):
+                records = {ph: {k: np.asarray(rec[k])[field] for k, _ in _RECORD_TYPES} for ph, rec in r["records"].items()}
+                cache.put(materials[a, s], records, [robot_updates[field] for robot_updates in r["updates"]])
+    return merge_results(config, results + kept, time.perf_counter() - start)
+
+
+def _cached_result(algorithm: str, entries: dict[int, dict]) -> dict:
+    """The sessions of ``algorithm`` read from the cache, as the result of a job that played them."""
+    sessions = sorted(entries)
+    phases = entries[sessions[0]]["records"]
+    return {
+        "job": {"algorithms": [algorithm], "sessions": sessions}, "pid": None, "seconds": 0.0, "cpu_seconds": 0.0, "cached": True,
+        "algorithm": [algorithm] * len(sessions), "session": sessions,
+        "records": {ph: {k: np.stack([entries[s]["records"][ph][k] for s in sessions]) for k, _ in _RECORD_TYPES} for ph in phases},
+        "updates": [np.stack([entries[s]["updates"][robot] for s in sessions]) for robot in range(len(entries[sessions[0]]["updates"]))],
+    }  # fmt: skip
 
 
 def _run_in_process(task: Task, bars) -> dict:
@@ -177,7 +214,7 @@ def merge_results(config: ExperimentConfig, results: list[dict], seconds: float)
     widths = {"train": config.trials} | {reading: config.evaluation_trials for reading in READINGS}
     learning = {a: {ph: {k: np.full((S, w), -1, dtype=dt) for k, dt in _RECORD_TYPES} for ph, w in widths.items()}
                 for a in config.algorithm_list()}  # fmt: skip
-    updates: dict[str, list[np.ndarray]] = {a: [] for a in config.algorithm_list()}
+    updates: dict[str, dict[int, list[np.ndarray]]] = {a: {} for a in config.algorithm_list()}  # session -> per robot
     width = max(baseline_trials_per_session(config.cbr_trials, S))
     baselines = {b: {k: np.full((S, width), -1, dtype=dt) for k, dt in _RECORD_TYPES} for b in BASELINES}
     for r in results:
@@ -192,9 +229,10 @@ def merge_results(config: ExperimentConfig, results: list[dict], seconds: float)
                 for ph, rec in r["records"].items():
                     for k, _ in _RECORD_TYPES:
                         learning[a][ph][k][session] = rec[k][field]
-                updates[a] += [robot_updates[field] for robot_updates in r["updates"]]
+                updates[a][session] = [robot_updates[field] for robot_updates in r["updates"]]
     jobs = [{"algorithms": r["job"]["algorithms"], "sessions": len(r["job"]["sessions"]), "seconds": r["seconds"],
-             "cpu_seconds": r["cpu_seconds"], "pid": r["pid"]} for r in results]  # fmt: skip
+             "cpu_seconds": r["cpu_seconds"], "pid": r["pid"], "cached": r.get("cached", False)} for r in results]  # fmt: skip
     masks = encoder.state_masks()
-    visits = {a: learner_core.visit_statistics(np.array(u), masks) for a, u in updates.items() if u}
+    visits = {a: learner_core.visit_statistics(np.array([u for s in sorted(by) for u in by[s]]), masks)
+              for a, by in updates.items() if by}  # in session order, whatever the plan or the cache
     return {"learning": learning, "baselines": baselines, "seconds": seconds, "jobs": jobs, "visits": visits}
