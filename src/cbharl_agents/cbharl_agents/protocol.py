@@ -153,7 +153,7 @@ def plan_jobs(config: ExperimentConfig, workers: int, sessions_of: dict[str, tup
     whose price hardly depends on the number of fields, so one batch of all
     their sessions makes the fewest calls. Q-learning and HAQL decide in compiled
     code and stop for Python only at resets and new draws, so they split into
-    small jobs (``5 * workers``, a few seconds each) that fill the workers
+    small jobs (``10 * workers``, a few seconds each) that fill the workers
     around the CB-HAQL job; the baselines (a second or two) come last.
     """
     sessions = tuple(range(config.sessions))
@@ -171,7 +171,7 @@ def plan_jobs(config: ExperimentConfig, workers: int, sessions_of: dict[str, tup
                 jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, max(1, workers // 2))]
     for (on, chunk_of), learners in groups.items():
         if on is None:
-            jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, 1 if workers == 1 else 5 * workers)]
+            jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, 1 if workers == 1 else 10 * workers)]
     per_session = baseline_trials_per_session(config.cbr_trials, config.sessions)
     jobs.append(Job(BASELINES, tuple(sessions), tuple(per_session)))
     return jobs
