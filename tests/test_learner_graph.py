@@ -19,11 +19,11 @@ graphs' UDP.
   trials it is paused, and once the other runs are over, SIGINT to the launcher: every
   node stops on its SIGINT (the launcher needs no SIGTERM or SIGKILL), every
   checkpoint loads.
-* ``eq_<algorithm>``: 50 lockstep trials of q, haql, cbhaql, cbr and hasarsa_lambda, which must equal
+* ``eq_<algorithm>``: ``EQ_TRIALS`` (20) lockstep trials of q, haql, cbhaql, cbr and hasarsa_lambda, which must equal
   ``teams.make_team`` + ``teams.play`` in-process (outcomes; final Q-tables from the
   learners' checkpoints), with zero retrieval timeouts.
 * ``eq_composed``: CB-HAQL with ``--compose --executor events`` (every node in one
-  process): the same 50 trials as ``eq_cbhaql``.
+  process): the same ``EQ_TRIALS`` trials as ``eq_cbhaql``.
 * ``eq_resume``: CB-HAQL with ``--respawn``; learner attacker1 is stopped (SIGINT: it
   saves its checkpoint) after 15 trials and restarted by the launcher with
   ``resume``: the run still equals the uninterrupted in-process one.
