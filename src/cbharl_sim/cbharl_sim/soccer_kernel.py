@@ -131,9 +131,12 @@ def _separate(pos, i, p, d):
     Attackers share an overlap between them; an attacker gives way to an
     opponent, and an opponent gives way to an attacker the carpet's edge pins.
     (The defender's and goalie's regions are too far apart for them to meet.)
+    Up to three rounds; a round that moves nobody ends them, since the rounds after it would
+    start from the same positions and move nobody either (most ticks: no robot touches another).
     """
     first = 2 if p.defender_on_field else 3  # an absent defender touches nothing
     for _ in range(3):
+        before = (pos[i, 0, 0], pos[i, 0, 1], pos[i, 1, 0], pos[i, 1, 1], pos[i, 2, 0], pos[i, 2, 1], pos[i, 3, 0], pos[i, 3, 1])
         for o in range(first, 4):
             for r in (0, 1):
                 _give_way(pos, i, r, o)
@@ -160,6 +163,8 @@ def _separate(pos, i, p, d):
             pos[i, 1, 0] += (1 - share) * nx * overlap
             pos[i, 1, 1] += (1 - share) * ny * overlap
         _keep_attackers_on_carpet(pos, i)
+        if (pos[i, 0, 0], pos[i, 0, 1], pos[i, 1, 0], pos[i, 1, 1], pos[i, 2, 0], pos[i, 2, 1], pos[i, 3, 0], pos[i, 3, 1]) == before:
+            return
 
 
 @njit
