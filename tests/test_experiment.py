@@ -243,6 +243,14 @@ def test_config_checks_and_presets():
             shipped = [j.algorithms for j in jobs if "cbhaql" in j.algorithms]
             assert len(shipped) == max(1, workers // 2)
             assert all(set(a) == {"cbhaql"} | ({"cbhaq_lambda", "cbhasarsa_lambda"} if config is every else set()) for a in shipped)
+    # Sessions left to play (the others read from the session cache): each planned once, learners with the same ones together.
+    left = {a: () for a in every.algorithm_list()} | {"q": (0, 3), "q_lambda": (0, 3), "cbhaq_lambda": (1,), "haql": tuple(range(25))}
+    jobs = ex.plan_jobs(every, 2, left)
+    covered = sorted((a, s) for j in jobs if j.algorithms != ex.BASELINES for a in j.algorithms for s in j.sessions)
+    assert covered == sorted((a, s) for a, sessions in left.items() for s in sessions)
+    assert {j.algorithms for j in jobs} == {("q", "q_lambda"), ("haql",), ("cbhaq_lambda",), ex.BASELINES}
+    # The learners without cases: large jobs first, the last ones of a session each (the workers end together).
+    assert [len(j.sessions) for j in jobs if j.algorithms == ("haql",)] == [7, 5, 4, 3, 2, 1, 1, 1, 1]
 
 
 def test_cb_haql_on_the_wrong_case_base_runs_on_its_own_cases(retriever):

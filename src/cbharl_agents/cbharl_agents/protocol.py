@@ -142,6 +142,17 @@ def _chunks(sessions: Sequence[int], parts: int) -> list[tuple[int, ...]]:
     return [sessions[bounds[k] : bounds[k + 1]] for k in range(parts)]
 
 
+def _guided_chunks(sessions: Sequence[int], workers: int) -> list[tuple[int, ...]]:
+    """``sessions`` in chunks of a ``2 * workers``-th of those left each (OpenMP's guided schedule): large
+    jobs first, one-session ones at the end to even out the workers; one chunk for one worker."""
+    sessions, chunks = tuple(sessions), []
+    while sessions:
+        size = len(sessions) if workers == 1 else -(-len(sessions) // (2 * workers))
+        chunks.append(sessions[:size])
+        sessions = sessions[size:]
+    return chunks
+
+
 def plan_jobs(config: ExperimentConfig, workers: int, sessions_of: dict[str, tuple[int, ...]] | None = None) -> list[Job]:
     """The jobs, largest first, for a pool of ``workers`` (any plan gives the same numbers).
 
@@ -151,10 +162,12 @@ def plan_jobs(config: ExperimentConfig, workers: int, sessions_of: dict[str, tup
     one case base in the same batch (in ``workers // 2`` jobs at most): their
     cost is dominated by one case-tracker call per decision tick of the batch,
     whose price hardly depends on the number of fields, so one batch of all
-    their sessions makes the fewest calls. Q-learning and HAQL decide in compiled
+    their sessions makes the fewest calls. The learners without cases decide in compiled
     code and stop for Python only at resets and new draws, so they split into
-    small jobs (``10 * workers``, a few seconds each) that fill the workers
-    around the CB-HAQL job; the baselines (a second or two) come last.
+    jobs that fill the workers around the case-based job, of fewer sessions the
+    fewer are left (:func:`_guided_chunks`), so that the workers end together
+    without batches of a field or two (a 1-field batch cost 1.4 s a session, a 5-field one 1.1 s);
+    the baselines (a second or two) come last.
     """
     sessions = tuple(range(config.sessions))
     algorithms = config.algorithm_list()
@@ -171,7 +184,7 @@ def plan_jobs(config: ExperimentConfig, workers: int, sessions_of: dict[str, tup
                 jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, max(1, workers // 2))]
     for (on, chunk_of), learners in groups.items():
         if on is None:
-            jobs += [Job(learners, chunk) for chunk in _chunks(chunk_of, 1 if workers == 1 else 10 * workers)]
+            jobs += [Job(learners, chunk) for chunk in _guided_chunks(chunk_of, workers)]
     per_session = baseline_trials_per_session(config.cbr_trials, config.sessions)
     jobs.append(Job(BASELINES, tuple(sessions), tuple(per_session)))
     return jobs
