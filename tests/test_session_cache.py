@@ -149,3 +149,25 @@ def test_without_a_cache_nothing_is_read_or_kept(tmp_path):
     fresh = tmp_path / "fresh"
     run(fresh, "alone", cache=False, algorithms="q")
     assert (fresh / "experiment-alone" / "experiment.json").exists() and not (fresh / FOLDER).exists()
+
+
+def test_a_run_stopped_half_way_keeps_the_sessions_of_the_jobs_that_ended(tmp_path, monkeypatch):
+    from cbharl_agents import workers
+
+    played = []
+
+    def stopped_at_the_second_job(task):
+        if played:
+            raise KeyboardInterrupt  # Ctrl-C while the second job plays
+        played.append(task.job)
+        return run_task(task)
+
+    run_task = workers.run_task
+    monkeypatch.setattr(workers, "run_task", stopped_at_the_second_job)
+    with pytest.raises(KeyboardInterrupt):
+        run(tmp_path, "stopped", algorithms="q,cbhaql")
+    assert [job.algorithms for job in played] == [("cbhaql",)]  # one worker: the case learner's job first
+    monkeypatch.setattr(workers, "run_task", run_task)
+    resumed = run(tmp_path, "resumed", algorithms="q,cbhaql")
+    assert read_sessions(resumed) == {"cbhaql": SMALL.sessions}
+    assert_same_play(resumed, run(tmp_path, "uncached", cache=False, algorithms="q,cbhaql"))

@@ -12,7 +12,7 @@ sessions ``make experiment`` played, and a run of more sessions plays only the n
 what they read is what they would have played, bit for bit (``tests/test_session_cache.py``).
 
 An entry is one ``.npz`` per field (its per-trial outcomes, ticks and decisions in each phase,
-and its tables' update counts), written atomically, with what it was played from (settings,
+and its tables' update counts), written atomically as its job ends, with what it was played from (settings,
 seed, sources, git commit) as JSON inside. The folder holds the current sources' entries only:
 the first entry written for new sources removes the folders of the others. An entry that cannot
 be read, or whose JSON is not its key's, is played again (and rewritten), with a warning.

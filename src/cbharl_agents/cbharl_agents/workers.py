@@ -15,6 +15,7 @@ import dataclasses
 import os
 import sys
 import time
+from typing import Callable
 
 import numpy as np
 
@@ -121,19 +122,20 @@ def run_sessions(
     bars = _progress_bars(totals, progress)
     for r in kept if bars else ():
         bars[r["algorithm"][0]].update(len(r["session"]) * per_session)
+    def keep(r: dict) -> None:  # as each job ends: a run stopped half-way keeps the sessions of its ended jobs
+        for field, (a, s) in enumerate(zip(r.get("algorithm", ()), r.get("session", ()))):
+            records = {ph: {k: np.asarray(rec[k])[field] for k, _ in _RECORD_TYPES} for ph, rec in r["records"].items()}
+            cache.put(materials[a, s], records, [robot_updates[field] for robot_updates in r["updates"]])
+
+    done = keep if cache is not None else (lambda r: None)
     try:
         if workers == 1:
-            results = [_run_in_process(task, bars) for task in tasks]
+            results = [_run_in_process(task, bars, done) for task in tasks]
         else:
-            results = _run_pool(tasks, workers, bars)
+            results = _run_pool(tasks, workers, bars, done)
     finally:
         for bar in (bars or {}).values():
             bar.close()
-    if cache is not None:
-        for r in results:
-            for field, (a, s) in enumerate(zip(r.get("algorithm", ()), r.get("session", ()))):
-                records = {ph: {k: np.asarray(rec[k])[field] for k, _ in _RECORD_TYPES} for ph, rec in r["records"].items()}
-                cache.put(materials[a, s], records, [robot_updates[field] for robot_updates in r["updates"]])
     return merge_results(config, results + kept, time.perf_counter() - start)
 
 
@@ -149,7 +151,7 @@ def _cached_result(algorithm: str, entries: dict[int, dict]) -> dict:
     }  # fmt: skip
 
 
-def _run_in_process(task: Task, bars) -> dict:
+def _run_in_process(task: Task, bars, done: Callable[[dict], None]) -> dict:
     global _progress_queue
 
     class _Direct:
@@ -159,12 +161,15 @@ def _run_in_process(task: Task, bars) -> dict:
 
     _progress_queue = _Direct() if bars else None
     try:
-        return run_task(task)
+        result = run_task(task)
     finally:
         _progress_queue = None
+    done(result)
+    return result
 
 
-def _run_pool(tasks: list[Task], workers: int, bars) -> list[dict]:
+def _run_pool(tasks: list[Task], workers: int, bars, done: Callable[[dict], None]) -> list[dict]:
+    """``tasks`` on ``workers`` processes; ``done(result)`` is called here as each ends."""
     import multiprocessing
     import queue as queue_module
     from concurrent.futures import ProcessPoolExecutor, wait
@@ -185,8 +190,13 @@ def _run_pool(tasks: list[Task], workers: int, bars) -> list[dict]:
 
     with ProcessPoolExecutor(min(workers, len(tasks)), mp_context=ctx, initializer=_init_worker, initargs=(queue,)) as pool:
         futures = [pool.submit(run_task, task) for task in tasks]  # in order: the pool starts the largest first
-        while len(wait(futures, timeout=0.2)[0]) < len(futures):
+        reported: set = set()
+        while len(reported) < len(futures):
+            finished = wait(futures, timeout=0.2)[0]
             drain()
+            for future in [f for f in futures if f in finished and f not in reported]:
+                reported.add(future)
+                done(future.result())
         results = [f.result() for f in futures]
     drain()
     queue.close()
