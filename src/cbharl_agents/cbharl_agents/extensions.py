@@ -157,7 +157,8 @@ def run_extensions(preset: str = "paper", results_dir: str = "results", cache: b
     rows = {a: primary[a] for a in (*config.algorithm_list(), *ROW_BASELINES)}
     tests = {family: acceleration_test(result["raw"], config, *members) for family, *members in FAMILIES}
     directory = pathlib.Path(results_dir) / ("extensions" + suffix)
-    text = markdown(rows, tests, config, seconds, cache_note(result))
+    read = cache_note(result)
+    text = markdown(rows, tests, config, seconds, read)
     atomic_write(directory / "extensions_goal.png", figure(result["raw"], config))
     atomic_write(directory / "extensions.md", text.encode())
     record = {
@@ -168,7 +169,7 @@ def run_extensions(preset: str = "paper", results_dir: str = "results", cache: b
     }  # fmt: skip
     atomic_write(directory / "extensions.json", (json.dumps(record, indent=2, default=float) + "\n").encode())
     print(text)
-    return {"rows": rows, "tests": tests, "wall_seconds": seconds, "directory": directory, "cache": cache_note(result)}
+    return {"rows": rows, "tests": tests, "wall_seconds": seconds, "directory": directory, "cache": read}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -51,6 +51,13 @@ READING_TEXT = {
     "trained": "as trained (equation 4: heuristic on, exploration 0.2, table frozen): primary",
     "exploit": "equation 4 without exploration (heuristic on, table frozen)",
 }
+#: What a phase's record holds per trial, and the type the merged arrays keep it in.
+RECORD_TYPES = (("outcome", np.int8), ("ticks", np.int32), ("decisions", np.int32))
+
+
+def phase_widths(trials: int, evaluation_trials: int) -> dict[str, int]:
+    """The trials of each phase of a learning field: training, then each reading's evaluation."""
+    return {"train": trials} | {reading: evaluation_trials for reading in READINGS}
 
 
 @dataclasses.dataclass(frozen=True)

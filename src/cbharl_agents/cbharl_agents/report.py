@@ -10,7 +10,6 @@ Pure Python + numpy + matplotlib; no rclpy.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import importlib.metadata
 import io
 import json
@@ -28,7 +27,7 @@ from cbharl_agents.curves import moving_average
 from cbharl_agents.protocol import (
     LABELS, PRIMARY_READING, READING_LETTER, READING_TEXT, READINGS, ExperimentConfig, baseline_trials_per_session,
 )  # fmt: skip
-from cbharl_framework.files import atomic_write, git_commit
+from cbharl_framework.files import atomic_write, atomic_write_npz, git_commit, sha256_of
 from cbharl_sim.vocabulary import Outcome
 
 METRIC_LABELS = {"goal": "goal", "close": "close", "to_goal": "to-goal", "blocked": "blocked", "out": "out", "timeout": "timeout"}
@@ -42,12 +41,6 @@ FIGURES = {
 
 def _write_text(path: pathlib.Path, text: str) -> None:
     atomic_write(path, text.encode())
-
-
-def _write_npz(path: pathlib.Path, arrays: dict[str, np.ndarray]) -> None:
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, **arrays)
-    atomic_write(path, buffer.getvalue())
 
 
 def package_versions() -> dict:
@@ -229,10 +222,6 @@ def summary_text(result: dict) -> str:
     return "\n".join(lines)
 
 
-def _sha256(path: pathlib.Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
-
-
 def jsonable(x):
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
@@ -269,7 +258,7 @@ def write_results(result: dict, started: float, extra: dict | None = None) -> No
         for k, v in rec.items():
             arrays[f"{b}_{k}"] = v
     arrays["sessions"] = np.arange(config.sessions)
-    _write_npz(out_dir / "outcomes.npz", arrays)
+    atomic_write_npz(out_dir / "outcomes.npz", arrays)
     for filename, png in figures(raw, config, table).items():
         atomic_write(out_dir / filename, png)
     _write_text(out_dir / "table4.md", table4_markdown(table, config))
@@ -302,7 +291,7 @@ def write_results(result: dict, started: float, extra: dict | None = None) -> No
         "sim_config": dataclasses.asdict(result["sim_config"]),
         "learner_config": dataclasses.asdict(result["learner_config"]),
         "retrieval_config": dataclasses.asdict(result["retrieval_config"]),
-        "case_files": {use: {"path": str(path), "sha256": _sha256(path)} for use, path in result["case_files"].items()},
+        "case_files": {use: {"path": str(path), "sha256": sha256_of(path)} for use, path in result["case_files"].items()},
         "git_commit": git_commit(),
         "wall_seconds": result["wall_seconds"],
         "sessions_seconds": raw["seconds"],

@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import io
 import json
 import os
 import pathlib
@@ -33,20 +32,15 @@ import sys
 
 import numpy as np
 
-from cbharl_agents import algorithms as registry
-from cbharl_agents.protocol import READINGS
+from cbharl_agents.protocol import RECORD_TYPES, phase_widths
 from cbharl_framework.compiled import sources_fingerprint
-from cbharl_framework.files import atomic_write, git_commit
+from cbharl_framework.files import atomic_write_npz, git_commit
 from cbharl_sim.vocabulary import N_ATTACKERS
 
 #: The folder of the cache under a results directory (``make experiment``'s and ``make extensions``' default).
 FOLDER = "session-cache"
 #: What a record of one phase holds, per trial.
-RECORD_KEYS = ("outcome", "ticks", "decisions")
-
-
-def case_file_digest(path: pathlib.Path) -> str:
-    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
+RECORD_KEYS = tuple(key for key, _ in RECORD_TYPES)
 
 
 class SessionCache:
@@ -58,15 +52,16 @@ class SessionCache:
         self._commit: str | None = None
         self._pruned = False
 
-    def material(self, config, sim_config, learner_config, retrieval_config, case_file: pathlib.Path | None,
+    def material(self, config, sim_config, learner_config, retrieval_config, case_file_sha256: str | None,
                  algorithm: str, session: int) -> dict:  # fmt: skip
-        """Everything a field of ``algorithm`` on ``session`` plays from (see the module's doc), as JSON-able values."""
+        """Everything a field of ``algorithm`` on ``session`` plays from (see the module's doc), as JSON-able values;
+        ``case_file_sha256``: its case file's (:func:`~cbharl_framework.files.sha256_of`), None for a learner without cases."""
         return {
             "sources": self.sources, "algorithm": algorithm, "session": int(session), "seed": config.seed,
             "trials": config.trials, "evaluation_trials": config.evaluation_trials,
             "sim_config": dataclasses.asdict(sim_config), "learner_config": dataclasses.asdict(learner_config),
             "retrieval_config": dataclasses.asdict(retrieval_config),
-            "case_file_sha256": case_file_digest(case_file) if registry.BY_NAME[algorithm].needs_cases else None,
+            "case_file_sha256": case_file_sha256,
         }  # fmt: skip
 
     def _path(self, material: dict) -> pathlib.Path:
@@ -76,7 +71,7 @@ class SessionCache:
     def get(self, material: dict) -> dict | None:
         """The field's ``records`` (``{phase: {key: (trials,)}}``) and ``updates`` (per robot), or None if not kept."""
         path = self._path(material)
-        widths = {"train": material["trials"]} | {reading: material["evaluation_trials"] for reading in READINGS}
+        widths = phase_widths(material["trials"], material["evaluation_trials"])
         if not path.exists():
             return None
         try:
@@ -105,10 +100,8 @@ class SessionCache:
         arrays = {f"{ph}_{k}": np.asarray(rec[k]) for ph, rec in records.items() for k in RECORD_KEYS}
         arrays |= {f"updates_{robot}": np.asarray(u) for robot, u in enumerate(updates)}
         arrays |= {"material": np.array(json.dumps(material, sort_keys=True)), "git_commit": np.array(self._commit)}
-        buffer = io.BytesIO()
-        np.savez_compressed(buffer, **arrays)
         try:
-            atomic_write(self._path(material), buffer.getvalue())
+            atomic_write_npz(self._path(material), arrays)
         except OSError as error:  # the run's own results do not depend on it (the write left no file behind)
             print(f"session cache: not kept: {error}", file=sys.stderr)
 

@@ -19,16 +19,18 @@ from typing import Callable
 
 import numpy as np
 
+from cbharl_agents import algorithms as registry
 from cbharl_agents import encoder
 from cbharl_agents import learner as learner_core
 from cbharl_agents.learner import LearnerConfig
 from cbharl_agents.protocol import (
-    BASELINES, LABELS, READINGS, ExperimentConfig, Job, baseline_trials_per_session, plan_jobs, resolve_workers,
-    job_case_file, run_baseline, run_learning,
+    BASELINES, LABELS, RECORD_TYPES, ExperimentConfig, Job, baseline_trials_per_session, job_case_file,
+    phase_widths, plan_jobs, resolve_workers, run_baseline, run_learning,
 )  # fmt: skip
 from cbharl_agents.session_cache import SessionCache
 from cbharl_cbr.casebase import default_case_file, load_case_base
 from cbharl_cbr.retrieval import RetrievalConfig, Retriever
+from cbharl_framework.files import sha256_of
 from cbharl_sim.config import SimConfig
 
 _progress_queue = None
@@ -103,14 +105,14 @@ def run_sessions(
     """
     start = time.perf_counter()
     workers = resolve_workers(config)
-    per_session = config.trials + len(READINGS) * config.evaluation_trials
+    per_session = sum(phase_widths(config.trials, config.evaluation_trials).values())
     kept: list[dict] = []  # one result per algorithm, of its sessions read from the cache
     materials: dict[tuple[str, int], dict] = {}
     to_play = {a: tuple(range(config.sessions)) for a in config.algorithm_list()}
     if cache is not None:
         for a in config.algorithm_list():
-            case_file = job_case_file(config, [a]) or default_case_file()
-            materials |= {(a, s): cache.material(config, sim_config, learner_config, retrieval_config, case_file, a, s)
+            cases = sha256_of(job_case_file(config, [a]) or default_case_file()) if registry.BY_NAME[a].needs_cases else None
+            materials |= {(a, s): cache.material(config, sim_config, learner_config, retrieval_config, cases, a, s)
                           for s in range(config.sessions)}  # fmt: skip
             found = {s: cache.get(materials[a, s]) for s in range(config.sessions)}
             to_play[a] = tuple(s for s, entry in found.items() if entry is None)
@@ -122,9 +124,10 @@ def run_sessions(
     bars = _progress_bars(totals, progress)
     for r in kept if bars else ():
         bars[r["algorithm"][0]].update(len(r["session"]) * per_session)
+
     def keep(r: dict) -> None:  # as each job ends: a run stopped half-way keeps the sessions of its ended jobs
         for field, (a, s) in enumerate(zip(r.get("algorithm", ()), r.get("session", ()))):
-            records = {ph: {k: np.asarray(rec[k])[field] for k, _ in _RECORD_TYPES} for ph, rec in r["records"].items()}
+            records = {ph: {k: np.asarray(rec[k])[field] for k, _ in RECORD_TYPES} for ph, rec in r["records"].items()}
             cache.put(materials[a, s], records, [robot_updates[field] for robot_updates in r["updates"]])
 
     done = keep if cache is not None else (lambda r: None)
@@ -146,7 +149,7 @@ def _cached_result(algorithm: str, entries: dict[int, dict]) -> dict:
     return {
         "job": {"algorithms": [algorithm], "sessions": sessions}, "pid": None, "seconds": 0.0, "cpu_seconds": 0.0, "cached": True,
         "algorithm": [algorithm] * len(sessions), "session": sessions,
-        "records": {ph: {k: np.stack([entries[s]["records"][ph][k] for s in sessions]) for k, _ in _RECORD_TYPES} for ph in phases},
+        "records": {ph: {k: np.stack([entries[s]["records"][ph][k] for s in sessions]) for k, _ in RECORD_TYPES} for ph in phases},
         "updates": [np.stack([entries[s]["updates"][robot] for s in sessions]) for robot in range(len(entries[sessions[0]]["updates"]))],
     }  # fmt: skip
 
@@ -215,29 +218,26 @@ def _progress_bars(totals: dict[str, int], enabled: bool):
     }
 
 
-_RECORD_TYPES = (("outcome", np.int8), ("ticks", np.int32), ("decisions", np.int32))
-
-
 def merge_results(config: ExperimentConfig, results: list[dict], seconds: float) -> dict:
     """The per-trial arrays by algorithm and phase, ``(sessions, trials)``, sessions in order (-1: no trial)."""
     S = config.sessions
-    widths = {"train": config.trials} | {reading: config.evaluation_trials for reading in READINGS}
-    learning = {a: {ph: {k: np.full((S, w), -1, dtype=dt) for k, dt in _RECORD_TYPES} for ph, w in widths.items()}
+    widths = phase_widths(config.trials, config.evaluation_trials)
+    learning = {a: {ph: {k: np.full((S, w), -1, dtype=dt) for k, dt in RECORD_TYPES} for ph, w in widths.items()}
                 for a in config.algorithm_list()}  # fmt: skip
     updates: dict[str, dict[int, list[np.ndarray]]] = {a: {} for a in config.algorithm_list()}  # session -> per robot
     width = max(baseline_trials_per_session(config.cbr_trials, S))
-    baselines = {b: {k: np.full((S, width), -1, dtype=dt) for k, dt in _RECORD_TYPES} for b in BASELINES}
+    baselines = {b: {k: np.full((S, width), -1, dtype=dt) for k, dt in RECORD_TYPES} for b in BASELINES}
     for r in results:
         if "baselines" in r:
             rows = list(r["job"]["sessions"])
             for b, rec in r["baselines"].items():
-                for k, _ in _RECORD_TYPES:
+                for k, _ in RECORD_TYPES:
                     part = np.asarray(rec[k])
                     baselines[b][k][rows, : part.shape[1]] = part
         else:
             for field, (a, session) in enumerate(zip(r["algorithm"], r["session"])):
                 for ph, rec in r["records"].items():
-                    for k, _ in _RECORD_TYPES:
+                    for k, _ in RECORD_TYPES:
                         learning[a][ph][k][session] = rec[k][field]
                 updates[a][session] = [robot_updates[field] for robot_updates in r["updates"]]
     jobs = [{"algorithms": r["job"]["algorithms"], "sessions": len(r["job"]["sessions"]), "seconds": r["seconds"],

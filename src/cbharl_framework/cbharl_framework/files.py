@@ -9,6 +9,8 @@ Pure Python.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
 import pathlib
 import subprocess
@@ -59,6 +61,20 @@ def atomic_write(path: str | os.PathLike, data: bytes) -> None:
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write(path, text.encode("utf-8"))
+
+
+def atomic_write_npz(path: str | os.PathLike, arrays: dict) -> None:
+    """``arrays`` (name -> numpy array) as a compressed ``.npz``, written by :func:`atomic_write`."""
+    import numpy as np  # only the writers of arrays need it
+
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    atomic_write(path, buffer.getvalue())
+
+
+def sha256_of(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, in hex (what results record of the files they were made from)."""
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
 
 
 def git_commit(repo: str | os.PathLike | None = None) -> str:
