@@ -161,7 +161,11 @@ def wait_for_line(proc: subprocess.Popen, expected: str | re.Pattern, timeout: f
         if not chunk:  # the process ended
             break
         pending += chunk.decode(errors="replace")
-    pytest.fail(f"{proc.args} did not print {expected!r} within {timeout:g} s; printed: {seen + [pending]!r}")
+    try:  # whether it ended (and how) or still runs: a hang and a death print the same nothing
+        state = f"it exited with code {proc.wait(timeout=1)}"
+    except subprocess.TimeoutExpired:
+        state = "it still runs"
+    pytest.fail(f"{proc.args} did not print {expected!r} within {timeout:g} s ({state}); printed: {seen + [pending]!r}")
 
 
 @pytest.fixture

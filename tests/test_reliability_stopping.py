@@ -1,5 +1,6 @@
-"""Stopping a node at an awkward moment: its context shut down inside a callback, Ctrl-C while a large case file
-loads (twice, and with SIGINT inherited ignored), SIGTERM after a large case base: a clean stop that says what it does."""
+"""Stopping a node at an awkward moment: its context shut down inside a callback or in rcl alone (as rclpy's signal
+thread does), Ctrl-C while a large case file loads (twice, and with SIGINT inherited ignored), SIGTERM after a large
+case base: a clean stop that says what it does."""
 
 from __future__ import annotations
 
@@ -52,6 +53,35 @@ def test_a_context_shut_down_inside_a_callback_is_a_clean_stop():
     result = subprocess.run([sys.executable, "-c", STOPPED_IN_A_CALLBACK], capture_output=True, text=True, timeout=90)
     assert "Traceback" not in result.stderr and result.returncode == 0, (result.returncode, result.stderr[-2000:])
     assert "before_destroy ran" in result.stdout
+
+
+SHUT_DOWN_IN_RCL = """
+import threading, time
+from rclpy.node import Node
+from cbharl_framework.ros.run import run_node
+
+class Idle(Node):  # no timer, no traffic: nothing but the shutdown can wake its executor
+    def __init__(self):
+        super().__init__("probe_rcl_shutdown")
+        # What rclpy's signal thread does on SIGTERM, after it has woken the executors: rcl_shutdown of the
+        # context, which calls none of the Python on_shutdown callbacks (the executor's wake among them).
+        threading.Timer(1.0, self.context.handle.shutdown).start()
+
+run_node("probe_rcl_shutdown", Idle, before_destroy=lambda node: print("before_destroy ran", flush=True))
+"""
+
+
+@pytest.mark.parametrize("executor", ["single", "events"])
+def test_a_context_shut_down_in_rcl_alone_ends_the_spin(executor):
+    """A retrieval service sent SIGTERM (in CI) said nothing for 90 s: rclpy's signal thread wakes the executor, then
+    shuts the context down; an executor that woke before the shutdown and went back to waiting without a timeout
+    (``SingleThreadedExecutor.spin()``) waited for ever."""
+    argv = [sys.executable, "-c", SHUT_DOWN_IN_RCL, "--ros-args", "-p", f"executor:={executor}"]
+    try:
+        result = subprocess.run(argv, capture_output=True, text=True, timeout=60)
+    except subprocess.TimeoutExpired as err:
+        pytest.fail(f"the node still spun 60 s after its context was shut down in rcl; it printed {err.stdout or ''!r}")
+    assert result.returncode == 0 and "before_destroy ran" in result.stdout, (result.returncode, result.stdout, result.stderr[-2000:])
 
 
 @pytest.mark.parametrize("inherited", ["sigint_default", "sigint_ignored"])

@@ -24,8 +24,15 @@ executor. Each node module declares its :class:`Component` for it.
 The executor is a setting of every node (:class:`cbharl_framework.node_settings.NodeSettings`,
 parameter ``executor``, read-only), declared here once the node is made: ``single``
 spins rclpy's SingleThreadedExecutor; ``events`` rclpy's experimental C++
-EventsExecutor, in ``spin_once`` calls with a timeout (its ``spin()`` busy-waits while
-nothing happens: a whole core for an idle node), until the context shuts down. The
+EventsExecutor. Both spin in ``spin_once`` calls with a timeout until the context shuts
+down, never in ``spin()``: the EventsExecutor's busy-waits while nothing happens (a whole
+core for an idle node); and the SingleThreadedExecutor's can wait forever after a SIGTERM.
+rclpy's signal thread first wakes the executors, then shuts the contexts down in rcl,
+which wakes nothing (the Python ``on_shutdown`` callbacks, the executor's wake among them,
+are not called). An executor that woke, found the context still valid and went back to
+waiting without a timeout waited on: a retrieval service with no timer, sent SIGTERM in CI,
+said nothing for 90 s. With a timeout the spin sees the shut-down context within
+:data:`SPIN_TIMEOUT`. The
 EventsExecutor does not take guard conditions: a node posts work with
 ``executor.create_task`` instead (the simulator does); and in this rclpy (7.1.6) it
 fails (``SystemError: null argument to internal routine``) on a message for a
@@ -121,8 +128,9 @@ def check_overrides(node: Node) -> None:
         )
 
 
-#: [s] events: the timeout of each ``spin_once`` (one callback, or this long idle, per call).
-EVENTS_SPIN_TIMEOUT = 0.5
+#: [s] the timeout of each ``spin_once`` (one callback, or this long idle, per call): the longest a node spins on
+#: once rcl has shut its context down without waking it.
+SPIN_TIMEOUT = 0.5
 
 
 def make_executor(kind: str, context=None) -> Executor:
@@ -154,12 +162,9 @@ def spin(nodes: list[Node], executor: Executor, kind: str) -> None:
         if kind == "events":
             drop_message_info(node)
         executor.add_node(node)
-    if kind == "events":
-        # EventsExecutor.spin() busy-waits when idle (a core at 100 %); spin_once(timeout) blocks on its queue.
-        while nodes[0].context.ok():
-            executor.spin_once(timeout_sec=EVENTS_SPIN_TIMEOUT)
-    else:
-        executor.spin()
+    # Not executor.spin(): see the module's docstring (a busy wait; a wait that a SIGTERM does not end).
+    while nodes[0].context.ok():
+        executor.spin_once(timeout_sec=SPIN_TIMEOUT)
 
 
 def ignore_further_ctrl_c() -> None:
