@@ -56,7 +56,7 @@ def test_a_context_shut_down_inside_a_callback_is_a_clean_stop():
 
 
 SHUT_DOWN_IN_RCL = """
-import threading, time
+import threading
 from rclpy.node import Node
 from cbharl_framework.ros.run import run_node
 
