@@ -14,6 +14,8 @@ import signal
 import subprocess
 import sys
 import threading
+import time
+from typing import Callable
 
 from cbharl_bringup.results import CSV_FIELDS
 from cbharl_bringup.supervision import started_pids
@@ -52,6 +54,14 @@ class LaunchedGraph:
         """The last ``lines`` of each node's log, for a failure message."""
         return "\n".join(f"--- {log.name}:\n" + "\n".join(log.read_text(errors="replace").splitlines()[-lines:])
                          for log in sorted((self.out / "logs").glob("*.log")))  # fmt: skip
+
+    def wait_until(self, condition: Callable[[], bool], timeout: float) -> None:
+        """Return once ``condition()`` holds; AssertionError, with the launcher's output, if the run ends first or
+        ``timeout`` s pass."""
+        deadline = time.monotonic() + timeout
+        while not condition():
+            assert self.proc.poll() is None and time.monotonic() < deadline, self.output
+            time.sleep(0.1)
 
     def wait(self, timeout: float) -> int | None:
         """The launcher's exit code, or None if it is still running after ``timeout`` s."""

@@ -9,7 +9,6 @@ import json
 import os
 import re
 import signal
-import time
 
 import pytest
 from conftest import other_domain
@@ -25,10 +24,7 @@ STALL_TIME = 6.0  # [s]: the test's --stall-time (the simulator stays stopped fo
 
 def stop_the_simulator_once_trials_are_played(run, out) -> int:
     """SIGSTOP the simulator once the learners have saved their first checkpoint (the trials are being played); its pid."""
-    deadline = time.monotonic() + 180
-    while not all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)):
-        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
-        time.sleep(0.1)
+    run.wait_until(lambda: all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)), 180)
     simulator = run.pids()["simulator"][0]
     os.killpg(simulator, signal.SIGSTOP)
     return simulator
@@ -101,20 +97,14 @@ def test_a_simulator_that_does_not_receive_a_restarted_learners_commands_is_resp
     trials = 20
     run = launch(out, "--algorithm", "q", "--trials", str(trials), "--respawn", "--stall-time", str(STALL_TIME), dom=other_domain(9),
                  env={"FASTRTPS_DEFAULT_PROFILES_FILE": str(profile)})  # fmt: skip
-    deadline = time.monotonic() + 180
-    while not all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)):
-        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
-        time.sleep(0.1)
+    run.wait_until(lambda: all((out / "checkpoints" / f"attacker{r}.ckpt").exists() for r in (1, 2)), 180)
     pids = run.pids()
     simulator = pids["simulator"][0]
     write_profile("EXCLUSIVE")  # read by the processes started from now on
     os.killpg(pids["learner_attacker1"][0], signal.SIGKILL)
     blamed = re.compile(rf"the simulator has waited \d+ s for attacker1's command, since before learner_attacker1 was restarted \d+ s "
                         rf"ago: the simulator does not receive its commands; killing simulator \(pid {simulator}\) to respawn it")  # fmt: skip
-    deadline = time.monotonic() + 180
-    while not blamed.search(run.output):
-        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
-        time.sleep(0.1)
+    run.wait_until(lambda: blamed.search(run.output), 180)
     write_profile("SHARED")
     assert run.wait() == 0, run.output
     report = json.loads((out / "run.json").read_text())

@@ -53,10 +53,7 @@ def test_a_trial_cut_short_by_a_reset_is_a_row_of_trials_csv_with_its_cause_and_
     out = tmp_path / "out"
     trials = 150
     run = launch(out, "--algorithm", "q", "--trials", str(trials), "--checkpoint-every", "1", dom=int(os.environ["ROS_DOMAIN_ID"]))
-    deadline = time.monotonic() + 180
-    while not (out / "checkpoints" / "attacker1.ckpt").exists():
-        assert run.proc.poll() is None and time.monotonic() < deadline, run.output
-        time.sleep(0.1)
+    run.wait_until((out / "checkpoints" / "attacker1.ckpt").exists, 180)
     probe = Probe("trial_rows_reset")
     try:
         for _ in range(3):
